@@ -1,0 +1,70 @@
+"""Loads the compiled ``papilio.aero`` plugin into the running MuJoCo.
+
+MuJoCo calls :func:`load_plugin` at ``import mujoco`` through the
+``mujoco.plugins`` entry point, so any program that imports mujoco can load
+MJCF that uses ``papilio.aero``. Only the standard library is imported here:
+this runs while ``mujoco`` itself is still being imported.
+"""
+
+import ctypes
+import os
+import pathlib
+import sys
+
+_LIBRARY_NAME = {"darwin": "libpapilio_aero.dylib", "win32": "papilio_aero.dll"}.get(
+        sys.platform, "libpapilio_aero.so")
+
+_library = None
+
+
+def _libmujoco_path() -> pathlib.Path:
+    import importlib.util
+
+    spec = importlib.util.find_spec("mujoco")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("papilio.aero needs the mujoco package: pip install 'mujoco>=4.0.1,<4.1'")
+    for location in spec.submodule_search_locations:
+        for candidate in sorted(pathlib.Path(location).glob("libmujoco.so*")) + sorted(
+                pathlib.Path(location).glob("libmujoco*.dylib")):
+            return candidate
+    raise ImportError(f"no libmujoco found in {list(spec.submodule_search_locations)}")
+
+
+def library() -> ctypes.CDLL:
+    """The plugin library, loaded (and the plugin registered) on first call."""
+    global _library
+    if _library is not None:
+        return _library
+    if sys.platform != "win32":
+        # Promote the libmujoco that the mujoco package already loaded to global
+        # scope, so that the plugin's MuJoCo symbols resolve against it.
+        ctypes.CDLL(str(_libmujoco_path()), mode=os.RTLD_NOW | ctypes.RTLD_GLOBAL)
+    path = pathlib.Path(__file__).with_name(_LIBRARY_NAME)
+    if not path.exists():
+        raise ImportError(
+                f"papilio's compiled plugin {path} is missing: reinstall papilio with"
+                " 'pip install .' so that it is built")
+    lib = ctypes.CDLL(str(path))
+    lib.papilio_aero_header_version.restype = ctypes.c_int
+    lib.papilio_aero_npanel.restype = ctypes.c_int
+    lib.papilio_aero_npanel.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+    lib.papilio_aero_panels.restype = ctypes.c_int
+    lib.papilio_aero_panels.argtypes = [
+            ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+    _library = lib
+    return lib
+
+
+def check_version(runtime_version: int) -> None:
+    """Raise if the plugin was compiled against another MuJoCo than the running one."""
+    built = library().papilio_aero_header_version()
+    if built != runtime_version:
+        raise ImportError(
+                f"papilio.aero was compiled against MuJoCo {built} but MuJoCo"
+                f" {runtime_version} is running: reinstall papilio (pip install"
+                " --force-reinstall --no-deps papilio) to rebuild it")
+
+
+def load_plugin() -> None:
+    """Entry point of group ``mujoco.plugins``: registers ``papilio.aero``."""
+    library()

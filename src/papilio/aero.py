@@ -1,0 +1,126 @@
+"""The Python face of the ``papilio.aero`` plugin: its parameters and its panels.
+
+The force itself is computed in C (``csrc/aero_plugin.c``) inside MuJoCo's
+step; this module configures it and reads back, for a given state, the force
+on every panel. ``papilio.aero_reference`` holds an independent numpy version
+of the same formula, for tests and for the naive baseline of the benchmark.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from papilio import _native
+
+PLUGIN_NAME = "papilio.aero"
+
+_native.check_version(mujoco.mj_version())
+
+
+class AeroError(ValueError):
+    """An aerodynamics parameter is invalid; the message names it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class AeroParams:
+    """Eq. 1 of Ooe et al.: dF = 1/2 dA rho cd v_n^2, against v_n."""
+
+    rho_kg_m3: float = 1.28
+    """Air density, kg/m^3. Source: Ooe et al. (air at about 5 degC)."""
+    cd: float = 2.2
+    """Drag coefficient of every panel. Source: Ooe et al. (twice a plate's 1.1)."""
+    wind_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Air velocity in the world frame, m/s. Assumption: still air."""
+
+    def validate(self) -> None:
+        for name in ("rho_kg_m3", "cd"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise AeroError(f"aero.{name} must be a number >= 0, got {value!r}")
+        if len(self.wind_m_s) != 3 or not all(math.isfinite(w) for w in self.wind_m_s):
+            raise AeroError(f"aero.wind_m_s must be 3 finite numbers, got {self.wind_m_s!r}")
+
+    def plugin_config(self) -> dict[str, str]:
+        """The plugin instance's config attributes (MJCF <config key value>)."""
+        return {"rho": repr(float(self.rho_kg_m3)), "cd": repr(float(self.cd)),
+                "wind": " ".join(repr(float(w)) for w in self.wind_m_s)}
+
+
+def add_instance(spec: mujoco.MjSpec, params: AeroParams, name: str = "aero") -> str:
+    """Declare a papilio.aero instance in spec; attach bodies with attach()."""
+    params.validate()
+    spec.activate_plugin(PLUGIN_NAME)
+    instance = spec.add_plugin(name=name, plugin_name=PLUGIN_NAME, active=True)
+    instance.config = params.plugin_config()
+    return name
+
+
+def attach(body: mujoco.MjsBody, instance: str) -> None:
+    """Give body's geoms panels of the instance named instance."""
+    body.plugin.name = instance
+    body.plugin.active = True
+
+
+@dataclasses.dataclass(frozen=True)
+class PanelForces:
+    """Every panel's force for one state; arrays over the n panels, world frame."""
+
+    body: np.ndarray
+    """(n,) body id of each panel."""
+    geom: np.ndarray
+    """(n,) geom id of each panel."""
+    two_sided: np.ndarray
+    """(n,) True for sheet panels, False for faces of closed surfaces."""
+    area: np.ndarray
+    """(n,) panel area, m^2."""
+    centroid: np.ndarray
+    """(n, 3) panel centroid, m."""
+    normal: np.ndarray
+    """(n, 3) unit normal."""
+    velocity: np.ndarray
+    """(n, 3) centroid velocity relative to the air, m/s."""
+    force: np.ndarray
+    """(n, 3) aerodynamic force, N."""
+
+    def body_force(self, nbody: int) -> np.ndarray:
+        """(nbody, 3) total aerodynamic force on each body, N."""
+        total = np.zeros((nbody, 3))
+        np.add.at(total, self.body, self.force)
+        return total
+
+    def body_torque(self, data: mujoco.MjData) -> np.ndarray:
+        """(nbody, 3) aerodynamic torque on each body about its centre of mass, N m."""
+        total = np.zeros((len(data.xipos), 3))
+        arm = self.centroid - data.xipos[self.body]
+        np.add.at(total, self.body, np.cross(arm, self.force))
+        return total
+
+
+def panel_forces(model: mujoco.MjModel, data: mujoco.MjData) -> PanelForces:
+    """The force on every panel of every papilio.aero instance, for data's state.
+
+    Runs mj_forward on data first (its state is unchanged), then asks the
+    plugin for each panel, so the numbers are exactly those of the step.
+    """
+    mujoco.mj_forward(model, data)
+    lib = _native.library()
+    blocks = []
+    for instance in range(model.nplugin):
+        npanel = lib.papilio_aero_npanel(model._address, data._address, instance)
+        if npanel < 0:
+            continue  # another plugin
+        rows = np.zeros((npanel, 16))
+        lib.papilio_aero_panels(model._address, data._address, instance,
+                                rows.ctypes.data)
+        blocks.append(rows)
+    if not blocks:
+        raise AeroError(f"the model has no {PLUGIN_NAME} instance")
+    rows = np.concatenate(blocks)
+    return PanelForces(
+        body=rows[:, 0].astype(int), geom=rows[:, 1].astype(int),
+        two_sided=rows[:, 2] > 0.5, area=rows[:, 3], centroid=rows[:, 4:7],
+        normal=rows[:, 7:10], velocity=rows[:, 10:13], force=rows[:, 13:16])

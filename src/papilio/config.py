@@ -1,0 +1,209 @@
+"""Run configuration: every parameter of a flight, read from and written to TOML.
+
+A config names a butterfly preset and overrides any of its fields; the other
+sections override the defaults of the aerodynamics, servos, flapping drive and
+flight. Keys carry their units in their names; angles are in degrees here (the
+``*_deg`` keys) and in radians everywhere else. Unknown keys and bad values
+raise ConfigError naming the key and what it accepts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import tomllib
+from typing import Any, Callable
+
+import tomli_w
+
+from papilio import aero, flapping, model, morphology, simulation
+
+
+class ConfigError(ValueError):
+    """The configuration is invalid; the message names the key."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """Everything a flight depends on."""
+
+    preset: str = "ooe2009"
+    butterfly: morphology.ButterflyParams = dataclasses.field(
+        default_factory=lambda: morphology.preset("ooe2009"))
+    aero: aero.AeroParams = dataclasses.field(default_factory=aero.AeroParams)
+    servo: model.ServoParams = dataclasses.field(default_factory=model.ServoParams)
+    flapping: flapping.FlappingParams = dataclasses.field(default_factory=flapping.FlappingParams)
+    flight: simulation.FlightParams = dataclasses.field(default_factory=simulation.FlightParams)
+
+    def validate(self) -> None:
+        """Check every section; raise ConfigError with the first problem."""
+        try:
+            self.butterfly.validate()
+            self.aero.validate()
+            self.servo.validate()
+            self.flapping.validate()
+            self.flight.validate()
+            flapping.FlappingCurve.from_params(self.flapping).check_within(
+                self.butterfly.flap_range_rad)
+            morphology.wing_outline(self.butterfly)
+            morphology.body_mesh(self.butterfly)
+        except (morphology.MorphologyError, aero.AeroError, model.ModelError,
+                flapping.FlappingError, simulation.SimulationError) as error:
+            raise ConfigError(str(error)) from None
+
+
+# How each TOML key maps to a dataclass field: (field, to_field, to_toml).
+_Converter = tuple[str, Callable[[Any], Any], Callable[[Any], Any]]
+
+
+def _degrees_pair(name: str) -> _Converter:
+    return (name, lambda v: tuple(math.radians(x) for x in _numbers(v, 2)),
+            lambda v: [math.degrees(x) for x in v])
+
+
+def _degrees(name: str) -> _Converter:
+    return (name, lambda v: math.radians(_number(v)), math.degrees)
+
+
+def _number(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError("a number")
+    return float(value)
+
+
+def _numbers(value: Any, n: int) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise TypeError(f"a list of {n} numbers")
+    return tuple(_number(v) for v in value)
+
+
+def _integer(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise TypeError("an integer")
+    return value
+
+
+def _string(value: Any) -> str:
+    if not isinstance(value, str):
+        raise TypeError("a string")
+    return value
+
+
+def _plain(name: str, parse: Callable[[Any], Any], dump: Callable[[Any], Any] = lambda v: v
+           ) -> _Converter:
+    return (name, parse, dump)
+
+
+_SECTIONS: dict[str, dict[str, _Converter]] = {
+    "butterfly": {
+        "body_mass_kg": _plain("body_mass_kg", _number),
+        "wing_mass_kg": _plain("wing_mass_kg", _number),
+        "wing_length_m": _plain("wing_length_m", _number),
+        "body_length_m": _plain("body_length_m", _number),
+        "flap_range_deg": _degrees_pair("flap_range_rad"),
+        "feather_range_deg": _degrees_pair("feather_range_rad"),
+        "hinge_pos_m": _plain("hinge_pos_m", lambda v: _numbers(v, 3), list),
+        "planform": _plain("planform", _string),
+        "body_profile": _plain("body_profile", _string),
+        "wing_rings": _plain("wing_rings", _integer),
+        "body_segments": _plain("body_segments", _integer),
+    },
+    "aero": {
+        "rho_kg_m3": _plain("rho_kg_m3", _number),
+        "cd": _plain("cd", _number),
+        "wind_m_s": _plain("wind_m_s", lambda v: _numbers(v, 3), list),
+    },
+    "servo": {
+        "natural_frequency_rad_s": _plain("natural_frequency_rad_s", _number),
+        "damping_ratio": _plain("damping_ratio", _number),
+    },
+    "flapping": {
+        "frequency_hz": _plain("frequency_hz", _number),
+        "keyframes": _plain("keyframes", _string),
+    },
+    "flight": {
+        "duration_s": _plain("duration_s", _number),
+        "dt_s": _plain("dt_s", _number),
+        "control_dt_s": _plain("control_dt_s", _number),
+        "record_dt_s": _plain("record_dt_s", _number),
+        "altitude_limit_m": _plain("altitude_limit_m", _number),
+        "initial_pitch_deg": _degrees("initial_pitch_rad"),
+        "initial_velocity_m_s": _plain("initial_velocity_m_s", lambda v: _numbers(v, 3), list),
+        "divergence_speed_m_s": _plain("divergence_speed_m_s", _number),
+    },
+}
+
+
+def from_dict(table: dict[str, Any], base: RunConfig | None = None) -> RunConfig:
+    """A RunConfig from a TOML-shaped dict; keys not given keep base's values.
+
+    A 'preset' key replaces the butterfly with that preset before the
+    [butterfly] overrides apply.
+    """
+    base = base or RunConfig()
+    unknown = set(table) - set(_SECTIONS) - {"preset"}
+    if unknown:
+        raise ConfigError(f"unknown config key {sorted(unknown)[0]!r}; allowed top-level keys:"
+                          f" preset, {', '.join(_SECTIONS)}")
+    values: dict[str, Any] = {}
+    butterfly = base.butterfly
+    preset = base.preset
+    if "preset" in table:
+        if not isinstance(table["preset"], str):
+            raise ConfigError("preset must be a string, one of: "
+                              + ", ".join(sorted(morphology.PRESETS)))
+        preset = table["preset"]
+        try:
+            butterfly = morphology.preset(preset)
+        except morphology.MorphologyError as error:
+            raise ConfigError(str(error)) from None
+    current = {"butterfly": butterfly, "aero": base.aero, "servo": base.servo,
+               "flapping": base.flapping, "flight": base.flight}
+    for section, converters in _SECTIONS.items():
+        given = table.get(section, {})
+        if not isinstance(given, dict):
+            raise ConfigError(f"[{section}] must be a table of keys")
+        changes = {}
+        for key, value in given.items():
+            if key not in converters:
+                raise ConfigError(f"unknown config key {section}.{key}; allowed:"
+                                  f" {', '.join(converters)}")
+            field, parse, _ = converters[key]
+            try:
+                changes[field] = parse(value)
+            except TypeError as error:
+                raise ConfigError(f"{section}.{key} must be {error}, got {value!r}") from None
+        values[section] = dataclasses.replace(current[section], **changes)
+    config = RunConfig(preset=preset, **values)
+    config.validate()
+    return config
+
+
+def to_dict(config: RunConfig) -> dict[str, Any]:
+    """The TOML-shaped dict of config: every key, so a run can be repeated."""
+    table: dict[str, Any] = {"preset": config.preset}
+    for section, converters in _SECTIONS.items():
+        params = getattr(config, section)
+        table[section] = {key: dump(getattr(params, field))
+                          for key, (field, _, dump) in converters.items()}
+    return table
+
+
+def load(path: str | pathlib.Path, base: RunConfig | None = None) -> RunConfig:
+    """Read a TOML config file (see from_dict)."""
+    path = pathlib.Path(path)
+    try:
+        table = tomllib.loads(path.read_text())
+    except OSError as error:
+        raise ConfigError(f"cannot read config {path}: {error.strerror}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(f"config {path} is not valid TOML: {error}") from None
+    return from_dict(table, base)
+
+
+def dumps(config: RunConfig) -> str:
+    """The TOML text of config."""
+    header = ("# papilio run configuration: SI units, angles in degrees (*_deg).\n"
+              "# Re-run with: papilio fly --config config.toml\n")
+    return header + tomli_w.dumps(to_dict(config))

@@ -1,0 +1,90 @@
+"""Ooe et al.'s experiments as functions that leave a run folder.
+
+Experiment 1 (``fly``): flapping only, feathering held at 0; the body's
+centre-of-mass track over the flight.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import platform
+import time
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+import papilio
+from papilio import analysis, config, flapping, model, plots, runs, simulation
+
+TRAJECTORY = "trajectory.npz"
+SUMMARY = "summary.json"
+CONFIG = "config.toml"
+PLOTS = ("track.png", "flapping.png", "pitch.png")
+
+
+def build(run_config: config.RunConfig) -> tuple[model.ButterflyModel, flapping.FlappingCurve]:
+    """The compiled butterfly and its flapping curve for a validated config."""
+    run_config.validate()
+    butterfly = model.build(run_config.butterfly, run_config.aero, run_config.servo,
+                            timestep_s=run_config.flight.dt_s)
+    return butterfly, flapping.FlappingCurve.from_params(run_config.flapping)
+
+
+def trajectory_arrays(record: simulation.FlightRecord, flight: int = 0) -> dict[str, np.ndarray]:
+    """The arrays of one flight as stored in trajectory.npz (SI units, rad)."""
+    return {
+        "time_s": record.time_s,
+        "com_m": record.com_m[flight],
+        "velocity_m_s": record.velocity_m_s[flight],
+        "pitch_rad": record.pitch_rad[flight],
+        "flap_rad": record.flap_rad[flight],
+        "feather_rad": record.feather_rad[flight],
+        "flap_target_rad": record.flap_target_rad,
+        "feather_target_rad": record.feather_target_rad[flight],
+        "aero_force_n": record.aero_force_n[flight],
+        "final_com_m": record.final_com_m[flight],
+        "steps": np.array(record.steps[flight]),
+        "dt_s": np.array(record.dt_s),
+    }
+
+
+def fly(run_config: config.RunConfig, out: pathlib.Path, nthread: int = 1,
+        overwrite: bool = False, progress: Callable[[int, int], None] | None = None) -> dict:
+    """Experiment 1: one flapping-only flight; writes the run folder out.
+
+    Writes config.toml (re-runnable), trajectory.npz, summary.json and the
+    plots track.png, flapping.png and pitch.png. Returns the summary.
+    """
+    out = pathlib.Path(out)
+    runs.check_destination(out, overwrite)
+    butterfly, curve = build(run_config)
+    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread)
+    start = time.perf_counter()
+    record = flights.run(1, progress=progress)
+    wall = time.perf_counter() - start
+
+    summary = {
+        "experiment": "flapping_only",
+        "preset": run_config.preset,
+        **analysis.flight_summary(record),
+        "wall_s": wall,
+        "dt_s": run_config.flight.dt_s,
+        "papilio_version": papilio.__version__,
+        "mujoco_version": mujoco.__version__,
+        "machine": f"{platform.machine()} {platform.processor() or platform.system()}",
+        "threads": nthread,
+    }
+    lift_time, lift = analysis.held_body_lift(butterfly, curve)
+    summary["held_body_mean_lift_n"] = float(lift.mean())
+    summary["weight_n"] = analysis.weight_n(butterfly)
+
+    with runs.staged(out, overwrite) as stage:
+        (stage / CONFIG).write_text(config.dumps(run_config))
+        runs.write_npz(stage / TRAJECTORY, trajectory_arrays(record))
+        runs.write_json(stage / SUMMARY, summary)
+        plots.track(record, stage / PLOTS[0], altitude_limit_m=run_config.flight.altitude_limit_m)
+        plots.flapping_period(record, curve.period_s, stage / PLOTS[1], lift=(lift_time, lift),
+                              weight_n=summary["weight_n"])
+        plots.pitch(record, stage / PLOTS[2])
+    return summary

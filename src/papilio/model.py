@@ -1,0 +1,211 @@
+"""Morphology -> MuJoCo: the butterfly as an MjSpec and a compiled MjModel.
+
+Three rigid bodies: ``body`` (free-floating) and ``wing_left``/``wing_right``,
+each wing with a flapping hinge (about the body's long axis) and a feathering
+hinge (about the wing's span, carried by the flapping). Position servos with
+feed-forward drive all four hinges. Every body carries papilio.aero panels.
+No contacts: the butterfly is in the air.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from papilio import aero, morphology
+
+BODY = "body"
+WINGS = ("wing_left", "wing_right")
+FLAP_JOINTS = ("flap_left", "flap_right")
+FEATHER_JOINTS = ("feather_left", "feather_right")
+GRAVITY_M_S2 = 9.81
+"""Standard gravity, m/s^2 (assumption: the paper gives the weight 3.13 mN)."""
+START_HEIGHT_M = 1.0
+"""Height of the body's frame above the (visual only) ground at qpos0, m."""
+
+# Swallowtail colours for viewers and renderers (sRGB, alpha)
+_WING_RGBA = (0.96, 0.83, 0.30, 1.0)
+_BODY_RGBA = (0.10, 0.09, 0.08, 1.0)
+
+
+class ModelError(ValueError):
+    """A model parameter is invalid; the message names it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ServoParams:
+    """Position servos on the wing hinges, tuned per joint to one response."""
+
+    natural_frequency_rad_s: float = 1.0e4
+    """Servo natural frequency, rad/s. Assumption: far above the 63 rad/s
+    wingbeat, so the wing follows its target to ~0.01 deg."""
+    damping_ratio: float = 1.0
+    """Servo damping ratio. Assumption: critical damping."""
+
+    def validate(self) -> None:
+        if not (math.isfinite(self.natural_frequency_rad_s) and self.natural_frequency_rad_s > 0):
+            raise ModelError("servo.natural_frequency_rad_s must be > 0, got"
+                             f" {self.natural_frequency_rad_s!r}")
+        if not (math.isfinite(self.damping_ratio) and self.damping_ratio > 0):
+            raise ModelError(f"servo.damping_ratio must be > 0, got {self.damping_ratio!r}")
+
+    def feedforward(self, angle: np.ndarray, rate: np.ndarray,
+                    acceleration: np.ndarray) -> np.ndarray:
+        """The servo command that makes the joint follow angle(t) exactly.
+
+        With kp = I wn^2 and kv = 2 zeta wn I the joint obeys
+        I q'' = kp (ctrl - q) - kv q'; ctrl = q_d + (2 zeta / wn) q_d' +
+        q_d'' / wn^2 leaves e'' + 2 zeta wn e' + wn^2 e = 0 for e = q - q_d.
+        """
+        wn = self.natural_frequency_rad_s
+        return angle + (2 * self.damping_ratio / wn) * rate + acceleration / wn**2
+
+
+@dataclasses.dataclass(frozen=True)
+class ButterflyModel:
+    """A compiled butterfly and the addresses the simulation needs."""
+
+    spec: mujoco.MjSpec
+    model: mujoco.MjModel
+    butterfly: morphology.ButterflyParams
+    aero: aero.AeroParams
+    servo: ServoParams
+    body_id: int
+    flap_qpos: np.ndarray
+    """(2,) qpos addresses of the left and right flapping joints."""
+    feather_qpos: np.ndarray
+    """(2,) qpos addresses of the left and right feathering joints."""
+    flap_ctrl: np.ndarray
+    """(2,) ctrl indices of the flapping servos."""
+    feather_ctrl: np.ndarray
+    """(2,) ctrl indices of the feathering servos."""
+
+    def to_xml(self) -> str:
+        """MJCF of the model (meshes inline), loadable wherever papilio is installed."""
+        return self.spec.to_xml()
+
+
+def _quat_x(angle: float) -> list[float]:
+    return [math.cos(angle / 2), math.sin(angle / 2), 0.0, 0.0]
+
+
+def _build_spec(butterfly: morphology.ButterflyParams, aero_params: aero.AeroParams,
+                timestep_s: float) -> mujoco.MjSpec:
+    spec = mujoco.MjSpec()
+    spec.modelname = "papilio_butterfly"
+    spec.compiler.degree = False
+    spec.option.timestep = timestep_s
+    # semi-implicit Euler; the servos' damping is joint damping, which Euler
+    # integrates implicitly (M + dt D), so the stiff servos stay stable
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    spec.option.gravity = [0.0, 0.0, -GRAVITY_M_S2]
+    spec.option.density = 0.0  # MuJoCo's own fluid model stays off:
+    spec.option.viscosity = 0.0  # papilio.aero is the only air
+    # no contacts in the air, and the servos keep the hinges inside their
+    # ranges (targets are checked or clipped), so no constraint is ever active
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    spec.visual.global_.offwidth = 1920
+    spec.visual.global_.offheight = 1080
+    spec.stat.extent = 0.15
+    spec.stat.center = [0.0, 0.0, START_HEIGHT_M]
+    instance = aero.add_instance(spec, aero_params)
+
+    grid = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
+                            rgb1=[0.35, 0.45, 0.35], rgb2=[0.30, 0.40, 0.30])
+    ground = spec.add_material(name="ground", texrepeat=[20, 20])
+    ground.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = grid.name
+    world = spec.worldbody
+    world.add_light(name="sun", pos=[0, 0, 5], dir=[0, 0, -1],
+                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    world.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[20, 20, 0.1],
+                   material="ground", contype=0, conaffinity=0)
+
+    body = world.add_body(name=BODY, pos=[0.0, 0.0, START_HEIGHT_M])
+    body.add_freejoint(name="root")
+    vertices, faces = morphology.body_mesh(butterfly)
+    spec.add_mesh(name="body", uservert=vertices.ravel().tolist(),
+                  userface=faces.ravel().tolist())
+    body.add_geom(name="body", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="body",
+                  mass=butterfly.body_mass_kg, rgba=_BODY_RGBA, contype=0, conaffinity=0)
+    aero.attach(body, instance)
+    body.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+                    pos=[-0.12, -0.22, 0.10], xyaxes=[0.88, -0.48, 0, 0.2, 0.37, 0.91])
+
+    for side, wing_name, flap, feather in zip((+1, -1), WINGS, FLAP_JOINTS, FEATHER_JOINTS):
+        hx, hy, hz = butterfly.hinge_pos_m
+        wing = body.add_body(name=wing_name, pos=[hx, side * hy, hz])
+        vertices, faces = morphology.wing_mesh(butterfly, side)
+        com, inertia = morphology.plate_inertia(vertices, faces, butterfly.wing_mass_kg)
+        wing.explicitinertial = True
+        wing.mass = butterfly.wing_mass_kg
+        wing.ipos = com
+        wing.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2],
+                            inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+        # flapping about the long axis: +x raises the left wing, -x the right
+        wing.add_joint(name=flap, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[side, 0, 0],
+                       range=list(butterfly.flap_range_rad),
+                       limited=mujoco.mjtLimited.mjLIMITED_TRUE)
+        # feathering about the span: -y lifts the leading edge on both sides
+        wing.add_joint(name=feather, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0],
+                       range=list(butterfly.feather_range_rad),
+                       limited=mujoco.mjtLimited.mjLIMITED_TRUE)
+        mesh = spec.add_mesh(name=wing_name, uservert=vertices.ravel().tolist(),
+                             userface=faces.ravel().tolist())
+        mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+        wing.add_geom(name=wing_name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=wing_name,
+                      mass=0, rgba=_WING_RGBA, contype=0, conaffinity=0)
+        aero.attach(wing, instance)
+    return spec
+
+
+def _joint_inertia(model: mujoco.MjModel, dofs: list[int]) -> np.ndarray:
+    """M_jj at qpos0: a hinge's inertia with the other joints held.
+
+    Both wings flap together, so the body barely rolls and the wing's own
+    inertia about its hinge is what the servo moves.
+    """
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    mass_matrix = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, mass_matrix)
+    return mass_matrix[dofs, dofs]
+
+
+def build(butterfly: morphology.ButterflyParams | None = None,
+          aero_params: aero.AeroParams | None = None,
+          servo: ServoParams | None = None,
+          timestep_s: float = 1e-4 / 1.2) -> ButterflyModel:
+    """Build and compile the butterfly; dt defaults to the paper's (1/1.2) 1e-4 s."""
+    butterfly = butterfly or morphology.preset("ooe2009")
+    aero_params = aero_params or aero.AeroParams()
+    servo = servo or ServoParams()
+    butterfly.validate()
+    aero_params.validate()
+    servo.validate()
+    if not (math.isfinite(timestep_s) and 0 < timestep_s <= 0.01):
+        raise ModelError(f"flight.dt_s must be in (0, 0.01] s, got {timestep_s!r}")
+
+    spec = _build_spec(butterfly, aero_params, timestep_s)
+    joints = FLAP_JOINTS + FEATHER_JOINTS
+    for joint in joints:  # gains are set below, once the inertia is known
+        spec.add_actuator(name=joint, target=joint,
+                          trntype=mujoco.mjtTrn.mjTRN_JOINT).set_to_position(kp=1.0, kv=0.0)
+    model = spec.compile()
+    dofs = [model.joint(j).dofadr[0] for j in joints]
+    wn, zeta = servo.natural_frequency_rad_s, servo.damping_ratio
+    for joint, inertia in zip(joints, _joint_inertia(model, dofs)):
+        spec.actuator(joint).set_to_position(kp=inertia * wn**2, kv=0.0)
+        spec.joint(joint).damping = [2 * zeta * wn * inertia, 0.0, 0.0]
+    model = spec.compile()
+
+    return ButterflyModel(
+        spec=spec, model=model, butterfly=butterfly, aero=aero_params, servo=servo,
+        body_id=model.body(BODY).id,
+        flap_qpos=np.array([model.joint(j).qposadr[0] for j in FLAP_JOINTS]),
+        feather_qpos=np.array([model.joint(j).qposadr[0] for j in FEATHER_JOINTS]),
+        flap_ctrl=np.array([model.actuator(j).id for j in FLAP_JOINTS]),
+        feather_ctrl=np.array([model.actuator(j).id for j in FEATHER_JOINTS]))

@@ -1,0 +1,82 @@
+"""PNG plots of flights (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+import pathlib
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from papilio.simulation import FlightRecord  # noqa: E402
+
+
+def _save(figure, path: pathlib.Path) -> None:
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def track(record: FlightRecord, path: pathlib.Path, flight: int = 0,
+          altitude_limit_m: float | None = None, label: str = "body centre of mass") -> None:
+    """The centre-of-mass track in the vertical plane of travel (x forward, z up)."""
+    last = record.last(flight)
+    com = record.com_m[flight, : last + 1]
+    figure, axes = plt.subplots(figsize=(7, 4.5))
+    points = axes.scatter(com[:, 0], com[:, 2], c=record.time_s[: last + 1], s=2, cmap="viridis")
+    axes.plot(com[:, 0], com[:, 2], lw=0.5, color="0.5", label=label)
+    if altitude_limit_m:
+        for z in (-altitude_limit_m, altitude_limit_m):
+            axes.axhline(z, color="tab:red", lw=0.8, ls="--")
+    axes.plot([0], [0], "k+", ms=10, label="start")
+    axes.set_xlabel("x, forward [m]")
+    axes.set_ylabel("z, altitude relative to start [m]")
+    axes.set_title(f"Body track, {record.sim_time_s[flight]:.2f} s "
+                   f"({record.terminated[flight]})")
+    axes.set_aspect("equal", adjustable="datalim")
+    axes.legend(loc="best", fontsize=8)
+    figure.colorbar(points, ax=axes, label="time [s]")
+    _save(figure, path)
+
+
+def flapping_period(record: FlightRecord, period_s: float, path: pathlib.Path,
+                    flight: int = 0, lift: tuple[np.ndarray, np.ndarray] | None = None,
+                    weight_n: float | None = None) -> None:
+    """The flapping angle over one wingbeat, commanded and simulated; with lift,
+    also the held-body vertical force against the weight."""
+    samples = max(2, int(round(period_s / (record.time_s[1] - record.time_s[0]))) + 1)
+    samples = min(samples, record.last(flight) + 1)
+    time = record.time_s[:samples]
+    figure, axes = plt.subplots(figsize=(7, 4.5))
+    axes.plot(time * 1e3, np.degrees(record.flap_target_rad[:samples]), lw=2, label="curve")
+    axes.plot(time * 1e3, np.degrees(record.flap_rad[flight, :samples, 0]), "--",
+              label="simulated (left wing)")
+    axes.set_xlabel("time in the wingbeat [ms]")
+    axes.set_ylabel("flapping angle [deg] (+ = wing raised)")
+    axes.set_title("Flapping angle over one wingbeat")
+    if lift is not None:
+        twin = axes.twinx()
+        lift_time, force = lift
+        twin.plot(lift_time * 1e3, force * 1e3, color="tab:green", lw=1,
+                  label=f"vertical force, body held (mean {force.mean() * 1e3:.2f} mN)")
+        if weight_n is not None:
+            twin.axhline(weight_n * 1e3, color="tab:red", lw=0.8, ls="--",
+                         label=f"weight {weight_n * 1e3:.2f} mN")
+        twin.set_ylabel("vertical aerodynamic force [mN]")
+        twin.legend(loc="lower right", fontsize=8)
+    axes.legend(loc="upper right", fontsize=8)
+    _save(figure, path)
+
+
+def pitch(record: FlightRecord, path: pathlib.Path, flight: int = 0) -> None:
+    """Body pitch over time (nose up positive)."""
+    last = record.last(flight)
+    figure, axes = plt.subplots(figsize=(7, 3.5))
+    axes.plot(record.time_s[: last + 1], np.degrees(record.pitch_rad[flight, : last + 1]), lw=0.8)
+    axes.set_xlabel("time [s]")
+    axes.set_ylabel("body pitch [deg] (+ = nose up)")
+    axes.set_title("Body pitch")
+    axes.grid(alpha=0.3)
+    _save(figure, path)

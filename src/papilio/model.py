@@ -93,7 +93,7 @@ def _quat_x(angle: float) -> list[float]:
 
 
 def _build_spec(butterfly: morphology.ButterflyParams, aero_params: aero.AeroParams,
-                timestep_s: float) -> mujoco.MjSpec:
+                timestep_s: float, with_plugin: bool) -> mujoco.MjSpec:
     spec = mujoco.MjSpec()
     spec.modelname = "papilio_butterfly"
     spec.compiler.degree = False
@@ -111,7 +111,7 @@ def _build_spec(butterfly: morphology.ButterflyParams, aero_params: aero.AeroPar
     spec.visual.global_.offheight = 1080
     spec.stat.extent = 0.15
     spec.stat.center = [0.0, 0.0, START_HEIGHT_M]
-    instance = aero.add_instance(spec, aero_params)
+    instance = aero.add_instance(spec, aero_params) if with_plugin else None
 
     grid = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                             builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
@@ -131,7 +131,8 @@ def _build_spec(butterfly: morphology.ButterflyParams, aero_params: aero.AeroPar
                   userface=faces.ravel().tolist())
     body.add_geom(name="body", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="body",
                   mass=butterfly.body_mass_kg, rgba=_BODY_RGBA, contype=0, conaffinity=0)
-    aero.attach(body, instance)
+    if instance:
+        aero.attach(body, instance)
     body.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
                     pos=[-0.12, -0.22, 0.10], xyaxes=[0.88, -0.48, 0, 0.2, 0.37, 0.91])
 
@@ -158,7 +159,8 @@ def _build_spec(butterfly: morphology.ButterflyParams, aero_params: aero.AeroPar
         mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
         wing.add_geom(name=wing_name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=wing_name,
                       mass=0, rgba=_WING_RGBA, contype=0, conaffinity=0)
-        aero.attach(wing, instance)
+        if instance:
+            aero.attach(wing, instance)
     return spec
 
 
@@ -178,8 +180,12 @@ def _joint_inertia(model: mujoco.MjModel, dofs: list[int]) -> np.ndarray:
 def build(butterfly: morphology.ButterflyParams | None = None,
           aero_params: aero.AeroParams | None = None,
           servo: ServoParams | None = None,
-          timestep_s: float = 1e-4 / 1.2) -> ButterflyModel:
-    """Build and compile the butterfly; dt defaults to the paper's (1/1.2) 1e-4 s."""
+          timestep_s: float = 1e-4 / 1.2, with_plugin: bool = True) -> ButterflyModel:
+    """Build and compile the butterfly; dt defaults to the paper's (1/1.2) 1e-4 s.
+
+    with_plugin=False leaves out papilio.aero (the same model in vacuum), for
+    the naive Python baseline that applies the forces itself.
+    """
     butterfly = butterfly or morphology.preset("ooe2009")
     aero_params = aero_params or aero.AeroParams()
     servo = servo or ServoParams()
@@ -189,7 +195,7 @@ def build(butterfly: morphology.ButterflyParams | None = None,
     if not (math.isfinite(timestep_s) and 0 < timestep_s <= 0.01):
         raise ModelError(f"flight.dt_s must be in (0, 0.01] s, got {timestep_s!r}")
 
-    spec = _build_spec(butterfly, aero_params, timestep_s)
+    spec = _build_spec(butterfly, aero_params, timestep_s, with_plugin)
     joints = FLAP_JOINTS + FEATHER_JOINTS
     for joint in joints:  # gains are set below, once the inertia is known
         spec.add_actuator(name=joint, target=joint,

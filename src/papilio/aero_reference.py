@@ -1,0 +1,136 @@
+"""A plain numpy version of eq. 1 on panels, independent of the C plugin.
+
+It derives the panels from the model's geoms by its own code (mesh faces,
+closedness by counting edges, thin boxes), the panel velocities from MuJoCo's
+Jacobians rather than from mj_objectVelocity, and the generalized force as
+J^T F. Tests hold the plugin to it; the speed benchmark uses it as the naive
+Python implementation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+THIN_RATIO = 0.1
+"""A box whose smallest half-size is at most this times the middle one is a plate."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PanelTable:
+    """Panels in their geoms' frames, (n,) arrays or (n, 3)."""
+
+    body: np.ndarray
+    geom: np.ndarray
+    two_sided: np.ndarray
+    area: np.ndarray
+    centroid: np.ndarray
+    normal: np.ndarray
+
+
+def _mesh_is_closed(faces: np.ndarray) -> bool:
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]),
+                    axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    return bool(np.all(counts == 2))
+
+
+def panel_table(model: mujoco.MjModel, bodies: list[int] | None = None) -> PanelTable:
+    """The panels of bodies (default: every body that references a plugin)."""
+    if bodies is None:
+        bodies = [b for b in range(model.nbody) if model.body_plugin[b] >= 0]
+    rows = {"body": [], "geom": [], "two_sided": [], "area": [], "centroid": [], "normal": []}
+
+    def add(body, geom, two_sided, area, centroid, normal):
+        n = len(area)
+        rows["body"].append(np.full(n, body))
+        rows["geom"].append(np.full(n, geom))
+        rows["two_sided"].append(np.full(n, two_sided))
+        rows["area"].append(area)
+        rows["centroid"].append(centroid)
+        rows["normal"].append(normal)
+
+    for body in bodies:
+        start = model.body_geomadr[body]
+        for geom in range(start, start + model.body_geomnum[body]):
+            if model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_MESH:
+                mesh = model.geom_dataid[geom]
+                v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+                f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
+                vertices = model.mesh_vert[v0:v0 + nv].astype(np.float64)
+                faces = model.mesh_face[f0:f0 + nf]
+                p = vertices[faces]
+                cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+                twice = np.linalg.norm(cross, axis=1)
+                keep = twice > 0
+                add(body, geom, not _mesh_is_closed(faces), 0.5 * twice[keep],
+                    p[keep].mean(axis=1), cross[keep] / twice[keep, None])
+            elif model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_BOX:
+                size = model.geom_size[geom]
+                order = np.argsort(size, kind="stable")
+                thin, a, b = order[0], order[1], order[2]
+                if size[thin] <= THIN_RATIO * size[a]:
+                    normal = np.zeros((1, 3))
+                    normal[0, thin] = 1
+                    add(body, geom, True, np.array([4 * size[a] * size[b]]),
+                        np.zeros((1, 3)), normal)
+                else:
+                    for axis in range(3):
+                        others = [k for k in range(3) if k != axis]
+                        area = 4 * size[others[0]] * size[others[1]]
+                        for sign in (1.0, -1.0):
+                            normal = np.zeros((1, 3))
+                            normal[0, axis] = sign
+                            add(body, geom, False, np.array([area]),
+                                normal * size[axis], normal)
+    if not rows["area"]:
+        return PanelTable(*(np.zeros((0, 3)) if k in ("centroid", "normal") else np.zeros(0)
+                            for k in rows))
+    return PanelTable(body=np.concatenate(rows["body"]).astype(int),
+                      geom=np.concatenate(rows["geom"]).astype(int),
+                      two_sided=np.concatenate(rows["two_sided"]).astype(bool),
+                      area=np.concatenate(rows["area"]),
+                      centroid=np.concatenate(rows["centroid"]),
+                      normal=np.concatenate(rows["normal"]))
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferenceForces:
+    """Per-panel results (world frame) and the generalized force."""
+
+    centroid: np.ndarray
+    normal: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+    qfrc: np.ndarray
+
+
+def forces(model: mujoco.MjModel, data: mujoco.MjData, table: PanelTable,
+           rho: float = 1.28, cd: float = 2.2, wind=(0.0, 0.0, 0.0)) -> ReferenceForces:
+    """Eq. 1 on every panel for data's state; data's kinematics must be current
+    (mj_forward or the position and velocity stages)."""
+    rotation = data.geom_xmat[table.geom].reshape(-1, 3, 3)
+    centroid = data.geom_xpos[table.geom] + np.einsum("nij,nj->ni", rotation, table.centroid)
+    normal = np.einsum("nij,nj->ni", rotation, table.normal)
+    velocity = np.zeros_like(centroid)
+    qfrc = np.zeros(model.nv)
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    force = np.zeros_like(centroid)
+    for body in np.unique(table.body):
+        rows = table.body == body
+        origin = data.xpos[body]
+        mujoco.mj_jac(model, data, jacp, jacr, origin, body)
+        v_origin, omega = jacp @ data.qvel, jacr @ data.qvel
+        arm = centroid[rows] - origin
+        velocity[rows] = v_origin + np.cross(omega, arm) - np.asarray(wind)
+        v_n = np.einsum("ni,ni->n", velocity[rows], normal[rows])
+        pushes = table.two_sided[rows] | (v_n > 0)
+        scale = np.where(pushes, -0.5 * rho * cd * table.area[rows] * np.abs(v_n) * v_n, 0.0)
+        force[rows] = scale[:, None] * normal[rows]
+        total = force[rows].sum(axis=0)
+        torque = np.cross(arm, force[rows]).sum(axis=0)
+        qfrc += jacp.T @ total + jacr.T @ torque
+    return ReferenceForces(centroid=centroid, normal=normal, velocity=velocity, force=force,
+                           qfrc=qfrc)

@@ -1,0 +1,184 @@
+"""papilio.aero against a numpy reference, analytic cases and MuJoCo's fluid model."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from papilio import aero, aero_reference
+
+RHO, CD, G = 1.28, 2.2, 9.81
+
+
+def plate_xml(geom: str, mass: float = 1e-3, config: str = "", extra: str = "",
+              pose: str = "") -> str:
+    return f"""
+<mujoco>
+  <option timestep="1e-3" gravity="0 0 -{G}"/>
+  <extension><plugin plugin="papilio.aero"><instance name="air">{config}</instance>
+  </plugin></extension>
+  {extra}
+  <worldbody>
+    <body name="plate" {pose}><freejoint/>{geom.format(mass=mass)}<plugin instance="air"/></body>
+  </worldbody>
+</mujoco>"""
+
+
+BOX_PLATE = '<geom type="box" size="0.05 0.04 0.0005" mass="{mass}"/>'
+SHEET_MESH = """<geom type="mesh" mesh="sheet" mass="{mass}" contype="0" conaffinity="0"/>"""
+SHEET_ASSET = """<asset><mesh name="sheet" inertia="shell"
+  vertex="-0.05 -0.04 0  0.05 -0.04 0  0.05 0.04 0  -0.05 0.04 0  0 0 0"
+  face="0 1 4  1 2 4  2 3 4  3 0 4"/></asset>"""
+CUBE = '<geom type="box" size="0.02 0.02 0.02" mass="{mass}"/>'
+PLATE_AREA = 4 * 0.05 * 0.04
+
+
+def test_plugin_matches_numpy_reference_on_random_states(butterfly):
+    model = butterfly.model
+    data = mujoco.MjData(model)
+    table = aero_reference.panel_table(model)
+    rng = np.random.default_rng(7)
+    for _ in range(25):
+        data.qpos[:] = model.qpos0
+        data.qpos[3:7] = rng.normal(size=4)
+        data.qpos[3:7] /= np.linalg.norm(data.qpos[3:7])
+        data.qpos[7:] = rng.uniform(-1.2, 1.2, size=model.nq - 7)
+        data.qvel[:] = rng.normal(scale=[2, 2, 2, 30, 30, 30, 80, 10, 80, 10])
+        panels = aero.panel_forces(model, data)  # runs mj_forward
+        reference = aero_reference.forces(model, data, table)
+        scale = np.abs(reference.qfrc).max()
+        aerodynamic = data.qfrc_passive - data.qfrc_damper  # the servos' damping is joint damping
+        np.testing.assert_allclose(aerodynamic, reference.qfrc, rtol=0, atol=1e-12 * scale)
+        force_scale = np.abs(reference.force).max()
+        np.testing.assert_allclose(panels.force, reference.force, rtol=0,
+                                   atol=1e-12 * force_scale)
+        np.testing.assert_allclose(panels.centroid, reference.centroid, atol=1e-15)
+        np.testing.assert_allclose(panels.velocity, reference.velocity,
+                                   atol=1e-12 * np.abs(reference.velocity).max())
+
+
+def test_panel_table_matches_reference(butterfly):
+    model = butterfly.model
+    data = mujoco.MjData(model)
+    panels = aero.panel_forces(model, data)
+    table = aero_reference.panel_table(model)
+    np.testing.assert_array_equal(panels.body, table.body)
+    np.testing.assert_array_equal(panels.geom, table.geom)
+    np.testing.assert_array_equal(panels.two_sided, table.two_sided)
+    np.testing.assert_allclose(panels.area, table.area, rtol=1e-12)
+
+
+@pytest.mark.parametrize("geom, extra", [(BOX_PLATE, ""), (SHEET_MESH, SHEET_ASSET)])
+def test_falling_plate_reaches_terminal_velocity(geom, extra):
+    mass = 1e-3
+    model = mujoco.MjModel.from_xml_string(plate_xml(geom, mass, extra=extra))
+    data = mujoco.MjData(model)
+    for _ in range(20000):
+        mujoco.mj_step(model, data)
+    expected = math.sqrt(2 * mass * G / (RHO * CD * PLATE_AREA))
+    assert data.qvel[2] == pytest.approx(-expected, rel=1e-6)
+    np.testing.assert_allclose(data.qvel[[0, 1, 3, 4, 5]], 0, atol=1e-9)
+
+
+def test_drag_of_a_plate_at_a_known_speed_acts_along_its_normal():
+    model = mujoco.MjModel.from_xml_string(plate_xml(BOX_PLATE, pose='euler="0 0.3 0"'))
+    data = mujoco.MjData(model)
+    velocity = np.array([0.7, -0.2, 1.5])
+    data.qvel[:3] = velocity
+    panels = aero.panel_forces(model, data)
+    normal = data.xmat[1].reshape(3, 3)[:, 2]
+    v_n = velocity @ normal
+    expected = -0.5 * RHO * CD * PLATE_AREA * abs(v_n) * v_n * normal
+    np.testing.assert_allclose(panels.force[0], expected, rtol=1e-12)
+    np.testing.assert_allclose(data.qfrc_passive[:3], expected, rtol=1e-12)
+
+
+def test_closed_cube_feels_its_windward_face_only():
+    model = mujoco.MjModel.from_xml_string(plate_xml(CUBE))
+    data = mujoco.MjData(model)
+    data.qvel[0] = 2.0
+    panels = aero.panel_forces(model, data)
+    assert not panels.two_sided.any() and len(panels.area) == 6
+    face = 0.04 * 0.04
+    np.testing.assert_allclose(data.qfrc_passive[:3], [-0.5 * RHO * CD * face * 4.0, 0, 0],
+                               rtol=1e-12)
+    assert np.count_nonzero(np.abs(panels.force).sum(axis=1)) == 1
+
+
+def test_closed_slab_and_open_sheet_feel_the_same_force():
+    slab = '<geom type="box" size="0.05 0.04 0.01" mass="{mass}"/>'  # thick: 6 one-sided faces
+    sheet = '<geom type="box" size="0.05 0.04 0.0005" mass="{mass}"/>'  # thin: one plate
+    results = []
+    for geom in (slab, sheet):
+        model = mujoco.MjModel.from_xml_string(plate_xml(geom))
+        data = mujoco.MjData(model)
+        data.qvel[:3] = [0, 0, -1.3]
+        mujoco.mj_forward(model, data)
+        results.append(data.qfrc_passive[:3].copy())
+    np.testing.assert_allclose(results[0], results[1], rtol=1e-12)
+
+
+def test_wind_is_relative_motion():
+    still = mujoco.MjModel.from_xml_string(plate_xml(BOX_PLATE, pose='euler="0.2 0.4 0"'))
+    windy = mujoco.MjModel.from_xml_string(plate_xml(
+        BOX_PLATE, pose='euler="0.2 0.4 0"', config='<config key="wind" value="-1 0.5 -2"/>'))
+    moving, resting = mujoco.MjData(still), mujoco.MjData(windy)
+    moving.qvel[:3] = [1, -0.5, 2]
+    mujoco.mj_forward(still, moving)
+    mujoco.mj_forward(windy, resting)
+    np.testing.assert_allclose(moving.qfrc_passive, resting.qfrc_passive, rtol=1e-12)
+    assert np.abs(moving.qfrc_passive).max() > 0
+
+
+def test_config_rho_and_cd_scale_the_force():
+    base = mujoco.MjModel.from_xml_string(plate_xml(BOX_PLATE))
+    scaled = mujoco.MjModel.from_xml_string(plate_xml(
+        BOX_PLATE, config='<config key="rho" value="2.56"/><config key="cd" value="1.1"/>'))
+    forces = []
+    for model in (base, scaled):
+        data = mujoco.MjData(model)
+        data.qvel[2] = -1
+        mujoco.mj_forward(model, data)
+        forces.append(data.qfrc_passive[2])
+    assert forces[1] == pytest.approx(forces[0], rel=1e-14)
+
+
+@pytest.mark.parametrize("config", ['<config key="cd" value="fast"/>',
+                                    '<config key="rho" value="-1"/>',
+                                    '<config key="wind" value="1 2"/>'])
+def test_bad_config_is_refused(config):
+    with pytest.raises(ValueError, match="plugin"):
+        mujoco.MjModel.from_xml_string(plate_xml(BOX_PLATE, config=config))
+
+
+def test_matches_mujoco_fluid_model_at_normal_incidence():
+    """MuJoCo's ellipsoid model (doc/computation/fluid.rst) drags a geom with
+    f = -rho [C_blunt A_proj + C_slender (A_max - A_proj)] |v| v; a flat ellipsoid of
+    semi-axes a, b moving along its thin axis has A_proj = A_max = pi a b. Eq. 1 on
+    the box plate of the same half-sizes gives 1/2 rho cd 4 a b v^2: the two agree
+    for C_blunt = 2 cd / pi."""
+    a, b = 0.05, 0.04
+    blunt = 2 * CD / math.pi
+    mujoco_fluid = mujoco.MjModel.from_xml_string(f"""
+<mujoco><option density="{RHO}" viscosity="0" gravity="0 0 0"/>
+  <worldbody><body><freejoint/>
+    <geom type="box" size="{a} {b} 0.0005" mass="1e-3" fluidshape="ellipsoid"
+          fluidcoef="{blunt} 0 0 0 0"/>
+  </body></worldbody></mujoco>""")
+    papilio_fluid = mujoco.MjModel.from_xml_string(plate_xml(BOX_PLATE))
+    results = []
+    for model in (mujoco_fluid, papilio_fluid):
+        data = mujoco.MjData(model)
+        data.qvel[2] = -1.7
+        mujoco.mj_forward(model, data)
+        results.append(data.qfrc_passive[:3].copy())
+    assert results[0][2] > 0
+    np.testing.assert_allclose(results[1], results[0], rtol=1e-9, atol=1e-15)
+
+
+def test_aero_params_validate():
+    with pytest.raises(aero.AeroError, match="aero.cd"):
+        aero.AeroParams(cd=-1).validate()
+    with pytest.raises(aero.AeroError, match="aero.rho_kg_m3"):
+        aero.AeroParams(rho_kg_m3=float("nan")).validate()

@@ -1,0 +1,111 @@
+"""Flights in batch: tracking, determinism, termination."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from papilio import controllers, model, simulation
+
+SHORT = simulation.FlightParams(duration_s=0.3)
+
+
+def test_wings_track_the_flapping_curve_well_under_a_degree(butterfly, curve):
+    record = simulation.Flights(butterfly, curve, SHORT, nthread=1).run(1)
+    error = np.degrees(record.flap_rad[0, :, :] - record.flap_target_rad[:, None])
+    assert np.abs(error).max() < 0.1
+    assert np.abs(np.degrees(record.feather_rad[0])).max() < 0.1  # held at 0
+
+
+def test_same_bits_at_any_thread_count(butterfly, curve):
+    class Wobble:
+        """A closed-loop controller whose output differs per flight."""
+        closed_loop = True
+
+        def __call__(self, observation):
+            n = len(observation.pitch_rad)
+            return np.radians(5) * np.sin(40 * observation.time_s + np.arange(n))
+
+    params = dataclasses.replace(SHORT, duration_s=0.1)
+    one = simulation.Flights(butterfly, curve, params, nthread=1).run(4, Wobble())
+    two = simulation.Flights(butterfly, curve, params, nthread=2).run(4, Wobble())
+    np.testing.assert_array_equal(one.com_m, two.com_m)
+    np.testing.assert_array_equal(one.feather_rad, two.feather_rad)
+    assert not np.array_equal(one.com_m[0], one.com_m[1])  # the flights differ
+
+
+def test_batch_equals_single_flights(butterfly, curve):
+    params = dataclasses.replace(SHORT, duration_s=0.05)
+    batch = simulation.Flights(butterfly, curve, params, nthread=2).run(3)
+    single = simulation.Flights(butterfly, curve, params, nthread=1).run(1)
+    for flight in range(3):
+        np.testing.assert_array_equal(batch.com_m[flight], single.com_m[0])
+
+
+def test_flight_ends_when_it_leaves_the_altitude_band(butterfly, curve):
+    params = dataclasses.replace(SHORT, duration_s=2.0, altitude_limit_m=0.01)
+    record = simulation.Flights(butterfly, curve, params, nthread=1).run(1)
+    assert record.terminated == [simulation.ALTITUDE]
+    assert abs(record.final_com_m[0, 2]) > 0.01
+    assert record.steps[0] < params.nstep
+    last = record.last(0)
+    assert np.all(np.abs(record.com_m[0, :last + 1, 2]) <= 0.01)
+    assert np.all(np.isnan(record.com_m[0, last + 1:]))
+
+
+def test_full_time_flight_reports_time(butterfly, curve):
+    params = dataclasses.replace(SHORT, duration_s=0.05, altitude_limit_m=5)
+    record = simulation.Flights(butterfly, curve, params, nthread=1).run(1)
+    assert record.terminated == [simulation.TIME] and record.steps[0] == params.nstep
+    assert record.time_s[-1] == pytest.approx(0.05)
+
+
+def test_blow_up_is_a_numerical_failure_not_a_result(curve):
+    # servos far too stiff for the step: the explicit stiffness bound 2/wn is broken
+    unstable = model.build(servo=model.ServoParams(natural_frequency_rad_s=2e6))
+    record = simulation.Flights(unstable, curve, SHORT, nthread=1).run(1)
+    assert record.terminated == [simulation.NUMERICAL]
+    assert record.failure[0]
+
+
+def test_feathering_command_is_clipped_to_the_joint_range(butterfly, curve):
+    class TooMuch:
+        closed_loop = False
+
+        def __call__(self, observation):
+            return np.full_like(observation.pitch_rad, math.radians(45))
+
+    params = dataclasses.replace(SHORT, duration_s=0.02)
+    record = simulation.Flights(butterfly, curve, params, nthread=1).run(1, TooMuch())
+    assert np.nanmax(record.feather_target_rad) == pytest.approx(math.radians(20))
+
+
+def test_observations_have_the_papers_inputs(butterfly, curve):
+    seen = []
+
+    class Spy:
+        closed_loop = True
+
+        def __call__(self, observation):
+            seen.append(observation)
+            return controllers.ZeroFeathering()(observation)
+
+    params = dataclasses.replace(SHORT, duration_s=0.01, initial_pitch_rad=math.radians(10))
+    simulation.Flights(butterfly, curve, params, nthread=1).run(2, Spy())
+    first = seen[0]
+    assert first.pitch_rad == pytest.approx([math.radians(10)] * 2)
+    assert first.altitude_m == pytest.approx([0, 0], abs=1e-12)
+    assert first.flap_rad == pytest.approx([math.radians(90)] * 2)
+    assert set(np.unique([o.flap_state[0] for o in seen])) <= {-1.0, 1.0}
+    assert len(seen) == 10  # one call per 1 ms control step
+
+
+def test_timestep_must_match_the_model(butterfly, curve):
+    with pytest.raises(simulation.SimulationError, match="dt_s"):
+        simulation.Flights(butterfly, curve, dataclasses.replace(SHORT, dt_s=1e-4))
+
+
+def test_control_period_must_be_a_multiple_of_dt():
+    with pytest.raises(simulation.SimulationError, match="control_dt_s"):
+        dataclasses.replace(SHORT, control_dt_s=1.05e-4).validate()

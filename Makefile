@@ -1,0 +1,32 @@
+# papilio: two commands on a fresh machine.
+#   make demo  - set up .venv, install papilio, run experiment 1 (runs/demo)
+#   make test  - set up .venv, install papilio with the dev extras, run the tests
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+
+.PHONY: demo test bench install clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+# pip always rebuilds a local project, so the compiled plugin follows the source
+install: $(BIN)/python
+	$(BIN)/python -m pip install --quiet ".[dev]"
+
+demo: install
+	$(BIN)/papilio fly --out runs/demo --overwrite
+	$(BIN)/papilio model --out runs/demo/butterfly.xml
+	$(BIN)/papilio stability
+	@echo "experiment 1 is in runs/demo (summary.json, trajectory.npz, *.png);"
+	@echo "open the model with: $(BIN)/python -m mujoco.viewer --mjcf runs/demo/butterfly.xml"
+
+test: install
+	$(BIN)/python -m pytest -q
+
+bench: install
+	$(BIN)/python benchmarks/flight_speed.py
+
+clean:
+	rm -rf build runs .pytest_cache

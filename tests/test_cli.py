@@ -1,0 +1,108 @@
+"""`papilio fly`, `model` and `stability` end to end, and their errors."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from papilio import cli, config, experiments
+
+SHORT = ["--duration", "0.2", "--quiet"]
+
+
+def fly(tmp_path, *args, name="run"):
+    out = tmp_path / name
+    return cli.main(["fly", "--out", str(out), *args]), out
+
+
+def test_fly_writes_the_run_folder(tmp_path):
+    code, out = fly(tmp_path, *SHORT)
+    assert code == 0
+    names = {p.name for p in out.iterdir()}
+    assert names == {experiments.CONFIG, experiments.TRAJECTORY, experiments.SUMMARY,
+                     *experiments.PLOTS}
+    summary = json.loads((out / experiments.SUMMARY).read_text())
+    for key in ("sim_time_s", "steps", "terminated", "final_x_m", "final_z_m", "min_z_m",
+                "final_pitch_deg", "initial_pitch_deg", "mean_forward_speed_mps", "wall_s"):
+        assert key in summary
+    assert summary["steps"] == 2400 and summary["terminated"] == "time"
+    assert summary["sim_time_s"] == pytest.approx(0.2)
+    trajectory = np.load(out / experiments.TRAJECTORY)
+    assert trajectory["com_m"].shape == (201, 3)
+    assert np.isfinite(trajectory["com_m"]).all()
+    for plot in experiments.PLOTS:
+        assert (out / plot).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_config_reruns_to_the_same_bits(tmp_path):
+    code, first = fly(tmp_path, *SHORT, name="first")
+    assert code == 0
+    code, second = fly(tmp_path, "--config", str(first / experiments.CONFIG), "--quiet",
+                       name="second")
+    assert code == 0
+    a, b = np.load(first / experiments.TRAJECTORY), np.load(second / experiments.TRAJECTORY)
+    for key in a.files:
+        np.testing.assert_array_equal(a[key], b[key])
+
+
+def test_existing_folder_is_not_overwritten(tmp_path, capsys):
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "keep.txt").write_text("mine")
+    code, out = fly(tmp_path, *SHORT)
+    assert code == 2 and "--overwrite" in capsys.readouterr().err
+    assert (out / "keep.txt").read_text() == "mine"
+    code, out = fly(tmp_path, *SHORT, "--overwrite")
+    assert code == 0 and not (out / "keep.txt").exists()
+
+
+@pytest.mark.parametrize("toml, message", [
+    ("[butterfly]\nwing_colour = 'blue'\n", "unknown config key butterfly.wing_colour"),
+    ("speed = 3\n", "unknown config key 'speed'"),
+    ("[butterfly]\nbody_mass_kg = -0.1\n", "butterfly.body_mass_kg must be a number > 0"),
+    ("[butterfly]\nbody_mass_kg = 'heavy'\n", "butterfly.body_mass_kg must be a number"),
+    ("[flight]\ndt_s = 0.0\n", "flight.dt_s must be a number > 0"),
+    ("[flapping]\nkeyframes = '/nonexistent/curve.csv'\n", "cannot read"),
+    ("[butterfly]\nflap_range_deg = [-60, 90]\n", "flap_range_deg"),
+    ("[aero]\ncd = -2.2\n", "aero.cd must be a number >= 0"),
+    ("preset = 'monarch'\n", "ooe2009"),
+    ("[flight\n", "not valid TOML"),
+])
+def test_bad_config_names_the_field_and_writes_nothing(tmp_path, capsys, toml, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(toml)
+    code, out = fly(tmp_path, "--config", str(path), "--quiet")
+    assert code == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["bad.toml"]  # no staging left behind
+
+
+def test_bad_command_line_values_exit_non_zero():
+    result = subprocess.run([sys.executable, "-m", "papilio.cli", "fly", "--dt", "-1"],
+                            capture_output=True, text=True)
+    assert result.returncode != 0 and "--dt" in result.stderr and "> 0" in result.stderr
+
+
+def test_default_config_round_trips():
+    default = config.RunConfig()
+    text = config.dumps(default)
+    import tomllib
+    assert config.from_dict(tomllib.loads(text)) == default
+
+
+def test_stability_prints_the_binding_bound(capsys):
+    assert cli.main(["stability"]) == 0
+    text = capsys.readouterr().out
+    assert "paper model" in text and "scaled x100" in text
+    assert text.count("binding: dt <") == 2
+
+
+def test_model_command_writes_loadable_mjcf(tmp_path, capsys):
+    out = tmp_path / "sub" / "b.xml"
+    assert cli.main(["model", "--out", str(out)]) == 0
+    assert "mujoco.viewer" in capsys.readouterr().out
+    import mujoco
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.nbody == 4 and m.nplugin == 1

@@ -15,6 +15,7 @@ band switched off so that both run every step. Run:
 import argparse
 import dataclasses
 import json
+import os
 import platform
 import time
 
@@ -60,6 +61,17 @@ def naive_flight(params: simulation.FlightParams) -> tuple[float, np.ndarray]:
     return wall, data.xipos[1] - com0
 
 
+def cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as file:
+            for line in file:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="flight time, s")
@@ -75,8 +87,7 @@ def main() -> None:
     steps = params.nstep
     figures = {
         "date": time.strftime("%Y-%m-%d"),
-        "machine": f"{platform.machine()}, {platform.processor() or '?'},"
-                   f" {__import__('os').cpu_count()} CPUs",
+        "machine": f"{cpu_name()}, {os.cpu_count()} CPUs",
         "mujoco": mujoco.__version__,
         "flight_s": args.duration,
         "steps": steps,
@@ -93,7 +104,8 @@ def main() -> None:
     print(f"  naive (numpy panels in a Python loop): {naive_wall:8.3f} s"
           f"  ({figures['naive_us_per_step']:.2f} us/step)")
     print(f"  speed-up: {figures['speedup']:.1f}x; the paper: about 66 s")
-    print(f"  final centre of mass, papilio vs naive: {figures['final_com_difference_m']:.2e} m apart")
+    print(f"  final centre of mass, papilio vs naive: {figures['final_com_difference_m']:.2e} m"
+          " apart (the same forces to 1e-12; a tumbling flight amplifies round-off)")
     if args.json:
         with open(args.json, "w") as file:
             json.dump(figures, file, indent=2)

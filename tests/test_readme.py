@@ -1,0 +1,22 @@
+"""The README's MJCF example works as printed."""
+
+import math
+import pathlib
+import re
+
+import mujoco
+import pytest
+
+README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+
+
+def test_readme_mjcf_example_falls_at_its_terminal_velocity():
+    blocks = re.findall(r"```xml\n(.*?)```", README.read_text(), flags=re.S)
+    assert blocks, "README has no ```xml block"
+    model = mujoco.MjModel.from_xml_string(blocks[0])
+    data = mujoco.MjData(model)
+    while data.time < 20:
+        mujoco.mj_step(model, data)
+    expected = math.sqrt(2 * 0.001 * 9.81 / (1.28 * 2.2 * 0.1 * 0.1))
+    assert expected == pytest.approx(0.835, abs=5e-4)  # the figure the README states
+    assert -data.qvel[2] == pytest.approx(expected, rel=1e-6)

@@ -67,6 +67,8 @@ def test_blow_up_is_a_numerical_failure_not_a_result(curve):
     record = simulation.Flights(unstable, curve, SHORT, nthread=1).run(1)
     assert record.terminated == [simulation.NUMERICAL]
     assert record.failure[0]
+    assert record.steps[0] < 10  # it stops where it blew up (MuJoCo: at t = 0.0002 s)
+    assert record.last(0) == 0  # and nothing after that is stored as flight
 
 
 def test_feathering_command_is_clipped_to_the_joint_range(butterfly, curve):

@@ -62,28 +62,33 @@ def _run_config(args: argparse.Namespace) -> config.RunConfig:
     return config.from_dict(overrides, base)
 
 
-def _progress(enabled: bool):
-    if not enabled:
-        return None
-    from tqdm import tqdm
+class _ProgressBar:
+    """A tqdm bar of physics steps, fed by Flights.run's progress callback."""
 
-    bar = None
+    def __init__(self) -> None:
+        self._bar = None
 
-    def update(done: int, total: int) -> None:
-        nonlocal bar
-        if bar is None:
-            bar = tqdm(total=total, unit="step", unit_scale=True, desc="flight", file=sys.stderr)
-        bar.update(done - bar.n)
-        if done >= total:
-            bar.close()
+    def __call__(self, done: int, total: int) -> None:
+        if self._bar is None:
+            from tqdm import tqdm
+            self._bar = tqdm(total=total, unit="step", unit_scale=True, desc="flight",
+                             file=sys.stderr)
+        self._bar.update(done - self._bar.n)
 
-    return update
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
 
 
 def _fly(args: argparse.Namespace) -> int:
     run_config = _run_config(args)
-    summary = experiments.fly(run_config, args.out, nthread=args.threads,
-                              overwrite=args.overwrite, progress=_progress(not args.quiet))
+    progress = None if args.quiet else _ProgressBar()
+    try:
+        summary = experiments.fly(run_config, args.out, nthread=args.threads,
+                                  overwrite=args.overwrite, progress=progress)
+    finally:
+        if progress:
+            progress.close()
     print(f"{args.out}: {summary['terminated']} after {summary['sim_time_s']:.3f} s simulated"
           f" ({summary['wall_s']:.2f} s wall); final x {summary['final_x_m']:+.3f} m,"
           f" z {summary['final_z_m']:+.3f} m, pitch {summary['final_pitch_deg']:+.1f} deg")

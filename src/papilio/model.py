@@ -107,6 +107,8 @@ def _build_spec(butterfly: morphology.ButterflyParams, aero_params: aero.AeroPar
     # no contacts in the air, and the servos keep the hinges inside their
     # ranges (targets are checked or clipped), so no constraint is ever active
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    # a blow-up must stay visible in the state, never restart the flight silently
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     spec.visual.global_.offwidth = 1920
     spec.visual.global_.offheight = 1080
     spec.stat.extent = 0.15

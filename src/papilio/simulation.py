@@ -356,11 +356,15 @@ class Flights:
         self._store_final(record, active[going], qpos[going, -1], com0)
         for i in np.flatnonzero(stops):
             flight = active[i]
-            stop, reason, why = k, NUMERICAL, "MuJoCo warning"
+            stop, reason, why = k, None, ""
+            if warned[i]:  # it stopped stepping at the warning: its records repeat from there
+                moved = np.flatnonzero(np.any(qpos[i] != qpos[i, -1], axis=-1))
+                stop = int(moved[-1]) + 1 if len(moved) else 0
+                reason, why = NUMERICAL, "MuJoCo warning"
             first_bad = np.flatnonzero(bad[i])
             first_high = np.flatnonzero(high[i])
-            if len(first_bad):
-                stop = int(first_bad[0])
+            if len(first_bad) and first_bad[0] <= stop:
+                stop, reason = int(first_bad[0]), NUMERICAL
                 why = ("non-finite state" if not finite[i, stop]
                        else f"body speed above {p.divergence_speed_m_s} m/s")
             if len(first_high) and first_high[0] < stop:

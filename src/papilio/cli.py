@@ -9,11 +9,12 @@ import pathlib
 import sys
 import tempfile
 
-from papilio import (aero, config, experiments, flapping, model, morphology, runs, simulation,
-                     stability)
+from papilio import (aero, config, evaluation, experiments, flapping, model, morphology,
+                     optimization, optimizers, runs, simulation, stability)
 
 _ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
-           flapping.FlappingError, aero.AeroError, model.ModelError, simulation.SimulationError)
+           flapping.FlappingError, aero.AeroError, model.ModelError, simulation.SimulationError,
+           optimization.OptimizationError, optimizers.OptimizerError, evaluation.ExecutorError)
 
 
 def _positive(text: str) -> float:
@@ -81,17 +82,74 @@ class _ProgressBar:
 
 
 def _fly(args: argparse.Namespace) -> int:
+    weights = None
+    if args.weights:
+        weights = optimization.load_weights(args.weights)
+        if not args.config:  # fly the model the weights were found for
+            args.config = args.weights / experiments.CONFIG
     run_config = _run_config(args)
     progress = None if args.quiet else _ProgressBar()
     try:
         summary = experiments.fly(run_config, args.out, nthread=args.threads,
-                                  overwrite=args.overwrite, progress=progress)
+                                  overwrite=args.overwrite, progress=progress, weights=weights)
     finally:
         if progress:
             progress.close()
     print(f"{args.out}: {summary['terminated']} after {summary['sim_time_s']:.3f} s simulated"
           f" ({summary['wall_s']:.2f} s wall); final x {summary['final_x_m']:+.3f} m,"
           f" z {summary['final_z_m']:+.3f} m, pitch {summary['final_pitch_deg']:+.1f} deg")
+    return 0
+
+
+def _optimize(args: argparse.Namespace) -> int:
+    if args.resume:
+        if args.config or args.preset or args.duration or args.dt or any(
+                value is not None for value in (args.seed, args.particles, args.iterations,
+                                                args.optimizer, args.fitness)):
+            raise config.ConfigError("--resume continues a run with its own config.toml:"
+                                     " give no other settings")
+        run_config = config.load(args.resume / experiments.CONFIG)
+        out = args.resume
+    else:
+        run_config = _run_config(args)
+        changes = {key: value for key, value in (
+            ("optimizer", args.optimizer), ("seed", args.seed), ("fitness", args.fitness))
+            if value is not None}
+        search = {key: value for key, value in (
+            ("particles", args.particles), ("iterations", args.iterations)) if value is not None}
+        run_config = config.from_dict({"optimize": changes, "search": search}, run_config)
+        out = args.out
+    executor = evaluation.make(args.executor, nthread=args.threads, address=args.address)
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+        bar = tqdm(total=run_config.search.iterations, unit="gen", desc="optimize",
+                   file=sys.stderr)
+
+    def progress(generation: int, total: int, record: dict) -> None:
+        if bar is not None:
+            fitness = [f for f in record["fitness"] if math.isfinite(f)]
+            mean = sum(fitness) / len(fitness) if fitness else float("nan")
+            bar.set_postfix(best=f"{record['best_fitness']:.4g}", mean=f"{mean:.4g}")
+            bar.n = generation
+            bar.refresh()
+
+    try:
+        summary = optimization.optimize(run_config, out, resume=bool(args.resume),
+                                        executor=executor, progress=progress)
+    except KeyboardInterrupt:
+        print(f"papilio: interrupted; continue with: papilio optimize --resume {out}",
+              file=sys.stderr)
+        return 130
+    finally:
+        if bar is not None:
+            bar.close()
+        executor.close()
+    print(f"{out}: best H {summary['initial_best_H']:.4g} (generation 1) ->"
+          f" {summary['final_best_H']:.4g} after {summary['generations']} generations;"
+          f" best flight {summary['best_sim_time_s']:.2f} s, {summary['best_terminated']},"
+          f" forward speed {summary['best_forward_speed_mps']:+.3f} m/s"
+          f" ({summary['wall_s']:.0f} s wall)")
     return 0
 
 
@@ -140,7 +198,31 @@ def parser() -> argparse.ArgumentParser:
                      help="simulation threads, 0 for one per CPU (results do not depend on it)")
     fly.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     fly.add_argument("--quiet", action="store_true", help="no progress bar")
+    fly.add_argument("--weights", type=pathlib.Path, metavar="RUN_DIR",
+                     help="let the network of an optimize run folder set the feathering"
+                          " (its config.toml unless --config is given)")
     fly.set_defaults(run=_fly)
+
+    opt = commands.add_parser("optimize", help="experiment 2: the feathering network by PSO")
+    _add_config_options(opt)
+    opt.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/optimize"),
+                     help="run folder to write (default runs/optimize)")
+    opt.add_argument("--resume", type=pathlib.Path, metavar="RUN_DIR",
+                     help="continue an interrupted run from its checkpoint")
+    opt.add_argument("--optimizer", choices=sorted(optimizers.OPTIMIZERS),
+                     help="pso (the paper's, default) or cmaes")
+    opt.add_argument("--fitness", choices=("literal", "corrected"),
+                     help="eq. 5 as printed (default) or with (1 - |y|) x")
+    opt.add_argument("--seed", type=_threads, help="random seed (default 0)")
+    opt.add_argument("--particles", type=_threads, help="swarm size (default 20)")
+    opt.add_argument("--iterations", type=_threads, help="generations (default 100)")
+    opt.add_argument("--executor", choices=evaluation.EXECUTORS, default="local",
+                     help="local (one Batch over this machine's cores) or ray")
+    opt.add_argument("--address", help="Ray cluster address, with --executor ray")
+    opt.add_argument("--threads", type=_threads, default=0,
+                     help="Batch threads of the local executor (default 0: one per CPU)")
+    opt.add_argument("--quiet", action="store_true", help="no progress bar")
+    opt.set_defaults(run=_optimize)
 
     mjcf = commands.add_parser("model", help="write the butterfly as MJCF")
     _add_config_options(mjcf)

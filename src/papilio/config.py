@@ -17,7 +17,7 @@ from typing import Any, Callable
 
 import tomli_w
 
-from papilio import aero, flapping, model, morphology, simulation
+from papilio import aero, fitness, flapping, model, morphology, optimizers, simulation
 
 
 class ConfigError(ValueError):
@@ -35,6 +35,9 @@ class RunConfig:
     servo: model.ServoParams = dataclasses.field(default_factory=model.ServoParams)
     flapping: flapping.FlappingParams = dataclasses.field(default_factory=flapping.FlappingParams)
     flight: simulation.FlightParams = dataclasses.field(default_factory=simulation.FlightParams)
+    optimize: optimizers.OptimizeParams = dataclasses.field(
+        default_factory=optimizers.OptimizeParams)
+    search: optimizers.SearchParams = dataclasses.field(default_factory=optimizers.SearchParams)
 
     def validate(self) -> None:
         """Check every section; raise ConfigError with the first problem."""
@@ -44,12 +47,16 @@ class RunConfig:
             self.servo.validate()
             self.flapping.validate()
             self.flight.validate()
+            self.optimize.validate()
+            self.search.validate()
+            fitness.Eq5(self.optimize.fitness)
             flapping.FlappingCurve.from_params(self.flapping).check_within(
                 self.butterfly.flap_range_rad)
             morphology.wing_outline(self.butterfly)
             morphology.body_mesh(self.butterfly)
         except (morphology.MorphologyError, aero.AeroError, model.ModelError,
-                flapping.FlappingError, simulation.SimulationError) as error:
+                flapping.FlappingError, simulation.SimulationError, optimizers.OptimizerError,
+                fitness.FitnessError) as error:
             raise ConfigError(str(error)) from None
 
 
@@ -132,6 +139,22 @@ _SECTIONS: dict[str, dict[str, _Converter]] = {
         "initial_velocity_m_s": _plain("initial_velocity_m_s", lambda v: _numbers(v, 3), list),
         "divergence_speed_m_s": _plain("divergence_speed_m_s", _number),
     },
+    "optimize": {
+        "optimizer": _plain("optimizer", _string),
+        "seed": _plain("seed", _integer),
+        "fitness": _plain("fitness", _string),
+    },
+    "search": {
+        "particles": _plain("particles", _integer),
+        "iterations": _plain("iterations", _integer),
+        "inertia_start": _plain("inertia_start", _number),
+        "inertia_end": _plain("inertia_end", _number),
+        "cognitive": _plain("cognitive", _number),
+        "social": _plain("social", _number),
+        "init_range": _plain("init_range", _number),
+        "velocity_clamp": _plain("velocity_clamp", _number),
+        "sigma0": _plain("sigma0", _number),
+    },
 }
 
 
@@ -159,7 +182,8 @@ def from_dict(table: dict[str, Any], base: RunConfig | None = None) -> RunConfig
         except morphology.MorphologyError as error:
             raise ConfigError(str(error)) from None
     current = {"butterfly": butterfly, "aero": base.aero, "servo": base.servo,
-               "flapping": base.flapping, "flight": base.flight}
+               "flapping": base.flapping, "flight": base.flight, "optimize": base.optimize,
+               "search": base.search}
     for section, converters in _SECTIONS.items():
         given = table.get(section, {})
         if not isinstance(given, dict):
@@ -205,5 +229,6 @@ def load(path: str | pathlib.Path, base: RunConfig | None = None) -> RunConfig:
 def dumps(config: RunConfig) -> str:
     """The TOML text of config."""
     header = ("# papilio run configuration: SI units, angles in degrees (*_deg).\n"
-              "# Re-run with: papilio fly --config config.toml\n")
+              "# Re-run with: papilio fly --config config.toml"
+              " (or papilio optimize --config config.toml)\n")
     return header + tomli_w.dumps(to_dict(config))

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 import papilio
-from papilio import analysis, config, flapping, model, plots, runs, simulation
+from papilio import analysis, config, controllers, fitness, flapping, model, plots, runs, simulation
 
 TRAJECTORY = "trajectory.npz"
 SUMMARY = "summary.json"
@@ -50,9 +50,13 @@ def trajectory_arrays(record: simulation.FlightRecord, flight: int = 0) -> dict[
 
 
 def fly(run_config: config.RunConfig, out: pathlib.Path, nthread: int = 1,
-        overwrite: bool = False, progress: Callable[[int, int], None] | None = None) -> dict:
-    """Experiment 1: one flapping-only flight; writes the run folder out.
+        overwrite: bool = False, progress: Callable[[int, int], None] | None = None,
+        weights: np.ndarray | None = None) -> dict:
+    """One flight; writes the run folder out.
 
+    Without weights, experiment 1: flapping only, feathering 0. With weights
+    (the 4-4-1 network's, as `papilio optimize` found them), the network sets
+    the feathering, and the summary also gives the flight's fitness H.
     Writes config.toml (re-runnable), trajectory.npz, summary.json and the
     plots track.png, flapping.png and pitch.png. Returns the summary.
     """
@@ -60,14 +64,21 @@ def fly(run_config: config.RunConfig, out: pathlib.Path, nthread: int = 1,
     runs.check_destination(out, overwrite)
     butterfly, curve = build(run_config)
     flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread)
+    controller = None
+    if weights is not None:
+        controller = controllers.NeuralFeathering(weights, butterfly.butterfly.feather_range_rad)
+    score = fitness.Eq5(run_config.optimize.fitness, run_config.flight.dt_s,
+                        altitude_limit_m=run_config.flight.altitude_limit_m)
     start = time.perf_counter()
-    record = flights.run(1, progress=progress)
+    record = flights.run(1, controller, progress=progress, score=score)
     wall = time.perf_counter() - start
 
     summary = {
-        "experiment": "flapping_only",
+        "experiment": "flapping_only" if weights is None else "feathering_network",
         "preset": run_config.preset,
         **analysis.flight_summary(record),
+        "H": float(fitness.flight_fitness(record)[0]),
+        "fitness_variant": run_config.optimize.fitness,
         "wall_s": wall,
         "dt_s": run_config.flight.dt_s,
         "papilio_version": papilio.__version__,

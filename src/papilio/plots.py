@@ -20,11 +20,18 @@ def _save(figure, path: pathlib.Path) -> None:
 
 
 def track(record: FlightRecord, path: pathlib.Path, flight: int = 0,
-          altitude_limit_m: float | None = None, label: str = "body centre of mass") -> None:
-    """The centre-of-mass track in the vertical plane of travel (x forward, z up)."""
+          altitude_limit_m: float | None = None, label: str = "body centre of mass",
+          overlay: tuple[FlightRecord, str] | None = None) -> None:
+    """The centre-of-mass track in the vertical plane of travel (x forward, z up);
+    overlay=(record, label) draws another flight's track beside it."""
     last = record.last(flight)
     com = record.com_m[flight, : last + 1]
     figure, axes = plt.subplots(figsize=(7, 4.5))
+    if overlay is not None:
+        other, other_label = overlay
+        other_com = other.com_m[0, : other.last(0) + 1]
+        axes.plot(other_com[:, 0], other_com[:, 2], lw=1.0, color="tab:orange", alpha=0.8,
+                  label=f"{other_label} ({other.sim_time_s[0]:.2f} s)")
     points = axes.scatter(com[:, 0], com[:, 2], c=record.time_s[: last + 1], s=2, cmap="viridis")
     axes.plot(com[:, 0], com[:, 2], lw=0.5, color="0.5", label=label)
     if altitude_limit_m:
@@ -79,4 +86,42 @@ def pitch(record: FlightRecord, path: pathlib.Path, flight: int = 0) -> None:
     axes.set_ylabel("body pitch [deg] (+ = nose up)")
     axes.set_title("Body pitch")
     axes.grid(alpha=0.3)
+    _save(figure, path)
+
+
+def fitness_history(history: list[dict], path: pathlib.Path) -> None:
+    """Best and mean fitness H of each generation (failures left out of the mean)."""
+    fitness = np.array([record["fitness"] for record in history], dtype=float)
+    finite = np.where(np.isfinite(fitness), fitness, np.nan)
+    generation = np.arange(1, len(history) + 1)
+    figure, axes = plt.subplots(figsize=(7, 4))
+    axes.plot(generation, np.nanmax(finite, axis=1), "o-", ms=3, label="best of the generation")
+    axes.plot(generation, [record["best_fitness"] for record in history], lw=2,
+              label="best so far")
+    axes.plot(generation, np.nanmean(finite, axis=1), lw=1, label="mean")
+    axes.set_xlabel("generation")
+    axes.set_ylabel("fitness H (eq. 5, paper scale)")
+    axes.set_title("Optimisation of the feathering network")
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=8)
+    _save(figure, path)
+
+
+def feathering(record: FlightRecord, path: pathlib.Path, flight: int = 0,
+               window_s: float = 0.5) -> None:
+    """The feathering angle over the flight, and over its first window_s in detail."""
+    last = record.last(flight)
+    time = record.time_s[: last + 1]
+    figure, (whole, detail) = plt.subplots(2, 1, figsize=(7, 5.5))
+    for axes, end in ((whole, last + 1), (detail, min(last + 1, int(window_s / (
+            record.time_s[1] - record.time_s[0])) + 1))):
+        axes.plot(time[:end], np.degrees(record.feather_rad[flight, :end, 0]), lw=0.8,
+                  label="feathering (left wing)")
+        axes.plot(time[:end], np.degrees(record.flap_rad[flight, :end, 0]) / 10, lw=0.6,
+                  color="0.6", label="flapping / 10")
+        axes.set_xlabel("time [s]")
+        axes.set_ylabel("angle [deg]")
+        axes.grid(alpha=0.3)
+    whole.set_title("Feathering angle set by the network (+ = leading edge up)")
+    whole.legend(fontsize=8, loc="upper right")
     _save(figure, path)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable
+from typing import Callable, Protocol
 
 import mujoco
 import numpy as np
@@ -28,6 +28,15 @@ NUMERICAL = "numerical_failure"
 
 _OPEN_LOOP_CHUNK_S = 1.0
 """Physics time per rollout call when the controller is open loop, s."""
+
+
+class StepScore(Protocol):
+    """Per-step terms of a flight score, from the centre-of-mass track."""
+
+    def __call__(self, forward_m: np.ndarray, altitude_m: np.ndarray) -> np.ndarray:
+        """Centre-of-mass x and z relative to the start after each of k steps of m
+        flights, (m, k) each -> (m, k) terms."""
+        ...
 
 
 class SimulationError(ValueError):
@@ -116,6 +125,8 @@ class FlightRecord:
     """(n,) body pitch at the flight's last step, rad."""
     steps: np.ndarray
     """(n,) physics steps each flight ran."""
+    score: np.ndarray
+    """(n,) sum of the run's per-step score over each flight's steps (0 without one)."""
     terminated: list[str]
     """Why each flight ended: 'time', 'altitude' or 'numerical_failure'."""
     failure: list[str]
@@ -139,17 +150,23 @@ class FlightRecord:
 def body_pitch(quat: np.ndarray) -> np.ndarray:
     """Nose-up pitch of bodies with orientation quat (..., 4) (w, x, y, z): the
     elevation of the body's x axis above the horizontal, rad."""
-    w, x, y, z = np.moveaxis(quat, -1, 0)
-    nose = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=-1)
-    return np.arctan2(nose[..., 2], np.hypot(nose[..., 0], nose[..., 1]))
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    nose_x, nose_y, nose_z = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)
+    return np.arctan2(nose_z, np.hypot(nose_x, nose_y))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (np.cross costs more than the physics at this size)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
 
 
 def _rotate(quat: np.ndarray, vector: np.ndarray) -> np.ndarray:
     """Rotate vectors (3,) or (..., 3) by unit quaternions quat (..., 4) (w, x, y, z)."""
-    w = quat[..., :1]
     u = quat[..., 1:]
-    t = 2 * np.cross(u, vector)
-    return vector + w * t + np.cross(u, t)
+    t = 2 * _cross(u, np.broadcast_to(vector, u.shape))
+    return vector + quat[..., :1] * t + _cross(u, t)
 
 
 class Flights:
@@ -188,6 +205,7 @@ class Flights:
         time = np.arange(params.nstep) * params.dt_s
         self._flap_command = butterfly.servo.feedforward(
             curve.angle(time), curve.rate(time), curve.acceleration(time))
+        self._flap_state = curve.state(time)
 
     def initial_qpos(self) -> np.ndarray:
         """qpos at the start: the model's pose, the body pitched, the wings on the curve."""
@@ -215,16 +233,36 @@ class Flights:
         # the body frame; the com moves with v + w x (R ipos)
         arm = _rotate(qpos[..., 3:7], self._body_ipos)
         omega = _rotate(qpos[..., 3:7], qvel[..., 3:6])
-        return qvel[..., 0:3] + np.cross(omega, arm)
+        return qvel[..., 0:3] + _cross(omega, arm)
+
+    def _com_xz(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """x and z of the body's centre of mass, qpos + R ipos: the two the flight
+        checks every step, written out (cheaper than a full rotation here)."""
+        w, x, y, z = qpos[..., 3], qpos[..., 4], qpos[..., 5], qpos[..., 6]
+        ix, iy, iz = self._body_ipos
+        com_x, com_z = qpos[..., 0].copy(), qpos[..., 2].copy()
+        if ix:  # the terms of a zero component are skipped: usually only ix is not
+            com_x += (1 - 2 * (y * y + z * z)) * ix
+            com_z += 2 * (x * z - w * y) * ix
+        if iy:
+            com_x += 2 * (x * y - w * z) * iy
+            com_z += 2 * (y * z + w * x) * iy
+        if iz:
+            com_x += 2 * (x * z + w * y) * iz
+            com_z += (1 - 2 * (x * x + y * y)) * iz
+        return com_x, com_z
 
     def run(self, n: int, controller: controllers.Controller | None = None,
-            progress: Callable[[int, int], None] | None = None) -> FlightRecord:
+            progress: Callable[[int, int], None] | None = None,
+            score: StepScore | None = None) -> FlightRecord:
         """Run n flights from the same start; returns their record.
 
         Args:
           n: number of flights (the controller tells them apart).
           controller: the feathering controller; None holds feathering at 0.
           progress: called as progress(steps_done, steps_total) after each chunk.
+          score: per-step terms summed into record.score over every physics step
+            each flight lives (e.g. the fitness of eq. 5).
         """
         controller = controller or controllers.ZeroFeathering()
         p, b, model = self.params, self.butterfly, self.butterfly.model
@@ -233,7 +271,6 @@ class Flights:
         if not controller.closed_loop:
             chunk = max(chunk, self.record_steps * max(1, round(
                 _OPEN_LOOP_CHUNK_S / p.record_dt_s)))
-        nsample = nstep // self.record_steps + 1
         feather_lo, feather_hi = b.butterfly.feather_range_rad
 
         sim = mjbatch.Batch(model, nsim=n, nthread=self.nthread)
@@ -242,118 +279,105 @@ class Flights:
         sim.bind("qvel")[:] = self._qvel0
         sim.forward()
 
-        record = FlightRecord(
-            time_s=np.arange(nsample) * self.record_steps * p.dt_s,
-            com_m=np.full((n, nsample, 3), np.nan),
-            velocity_m_s=np.full((n, nsample, 3), np.nan),
-            pitch_rad=np.full((n, nsample), np.nan),
-            flap_rad=np.full((n, nsample, 2), np.nan),
-            feather_rad=np.full((n, nsample, 2), np.nan),
-            flap_target_rad=self.curve.angle(np.arange(nsample) * self.record_steps * p.dt_s),
-            feather_target_rad=np.full((n, nsample), np.nan),
-            aero_force_n=np.full((n, nsample, 3), np.nan),
-            final_com_m=np.zeros((n, 3)), final_pitch_rad=np.full(n, p.initial_pitch_rad),
-            steps=np.zeros(n, dtype=np.int64),
-            terminated=[TIME] * n, failure=[""] * n, dt_s=p.dt_s)
+        raw = _Raw(n, nstep // self.record_steps + 1, model.nq, model.nv)
+        raw.store(np.arange(n), 0, self._qpos0, self._qvel0, np.zeros(3), 0.0)
         com0 = self._com(self._qpos0)
-        qpos0 = np.broadcast_to(self._qpos0, (n, model.nq))
-        qvel0 = np.broadcast_to(self._qvel0, (n, model.nv))
-        self._store(record, np.arange(n), 0, qpos0, qvel0, com0, np.zeros(n),
-                    np.zeros((n, 3)))
-
         active = np.arange(n)
         feather = np.zeros(n)
-        ctrl = np.zeros((n, chunk, model.nu))
+        state = np.broadcast_to(self._qpos0, (n, model.nq))  # qpos of the active flights
+        altitude = np.zeros(n)  # their centre-of-mass height above the start
+        warnings = sim.warning[:, :, 1]
         step = 0
         while step < nstep and len(active):
             k = min(chunk, nstep - step)
-            qpos = sim.bind("qpos")[active]
             if controller.closed_loop or step == 0:
                 feather[active] = np.clip(controller(self._observe(
-                    step * p.dt_s, qpos, com0)), feather_lo, feather_hi)
-            control = ctrl[:len(active), :k]
+                    step * p.dt_s, active, state, altitude)), feather_lo, feather_hi)
+            control = np.empty((len(active), k, model.nu))
             control[:, :, b.flap_ctrl] = self._flap_command[step:step + k, None]
             control[:, :, b.feather_ctrl] = feather[active, None, None]
-            warnings_before = sim.warning[active, :, 1].sum(axis=1)
-            failed_error = {}
+            warnings_before = warnings.sum()
+            out = {"qpos": np.empty((len(active), k, model.nq)),
+                   "qvel": np.empty((len(active), k, model.nv)),
+                   "qfrc_passive": np.empty((len(active), k, model.nv))}
+            failed = {}
             try:
-                out = sim.rollout(k, control=control, record=("qpos", "qvel", "qfrc_passive"),
-                                  ids=active)
-            except mjbatch.SimulationError as error:
-                for sim_id in error.ids:
-                    failed_error[int(sim_id)] = sim.error(int(sim_id))
-                out = None
-            warned = sim.warning[active, :, 1].sum(axis=1) > warnings_before
-            ended = self._end_flights(record, active, step, k, out, com0, feather, warned,
-                                      failed_error)
+                sim.rollout(k, control=control, record=tuple(out), ids=active, out=out)
+            except mjbatch.SimulationError as error:  # the other flights ran to completion
+                failed = {int(i): sim.error(int(i)) for i in error.ids}
+            warned = np.zeros(len(active), dtype=bool)
+            if warnings.sum() != warnings_before:
+                warned = warnings[active].sum(axis=1) > 0
+            ended, chunk_altitude = self._end_flights(raw, active, step, k, out, com0, feather,
+                                                      warned, failed, score)
             step += k
+            state = out["qpos"][~ended, -1]
+            altitude = chunk_altitude[~ended, -1]
             active = active[~ended]
             if progress:
                 progress(step, nstep)
-        record.steps[active] = nstep
-        return record
+        raw.steps[active] = nstep
+        return self._record(raw, com0)
 
-    def _observe(self, time_s: float, qpos: np.ndarray, com0: np.ndarray
-                 ) -> controllers.Observation:
-        n = len(qpos)
+    def _observe(self, time_s: float, flights: np.ndarray, qpos: np.ndarray,
+                 altitude: np.ndarray) -> controllers.Observation:
         return controllers.Observation(
             time_s=time_s,
+            flight=flights,
             pitch_rad=body_pitch(qpos[:, 3:7]),
-            altitude_m=self._com(qpos)[:, 2] - com0[2],
+            altitude_m=altitude,
             flap_rad=qpos[:, self.butterfly.flap_qpos[0]],
-            flap_state=np.full(n, float(self.curve.state(time_s))))
+            flap_state=np.full(len(qpos), self._flap_state[round(time_s / self.params.dt_s)]))
 
-    def _store(self, record: FlightRecord, flights: np.ndarray, sample: int | np.ndarray,
-               qpos: np.ndarray, qvel: np.ndarray, com0: np.ndarray,
-               feather: np.ndarray, force: np.ndarray) -> None:
-        b = self.butterfly
-        record.com_m[flights, sample] = self._com(qpos) - com0
-        record.velocity_m_s[flights, sample] = self._com_velocity(qpos, qvel)
-        record.pitch_rad[flights, sample] = body_pitch(qpos[..., 3:7])
-        record.flap_rad[flights, sample] = qpos[..., b.flap_qpos]
-        record.feather_rad[flights, sample] = qpos[..., b.feather_qpos]
-        record.feather_target_rad[flights, sample] = feather
-        record.aero_force_n[flights, sample] = force
-
-    def _store_final(self, record: FlightRecord, flights, qpos: np.ndarray,
-                     com0: np.ndarray) -> None:
-        record.final_com_m[flights] = self._com(qpos) - com0
-        record.final_pitch_rad[flights] = body_pitch(qpos[..., 3:7])
-
-    def _end_flights(self, record: FlightRecord, active: np.ndarray, step: int, k: int,
-                     out: dict | None, com0: np.ndarray, feather: np.ndarray,
-                     warned: np.ndarray, failed_error: dict[int, str]) -> np.ndarray:
+    def _end_flights(self, raw: "_Raw", active: np.ndarray, step: int, k: int, out: dict,
+                     com0: np.ndarray, feather: np.ndarray, warned: np.ndarray,
+                     failed: dict[int, str], score: StepScore | None
+                     ) -> tuple[np.ndarray, np.ndarray]:
         """Store this chunk's samples and end the flights that stop in it.
 
         Flights that go on are stored together; only those that end in this
-        chunk are looked at one by one. Returns a bool mask over active of the
-        flights that ended.
+        chunk are looked at one by one.
+
+        Returns:
+          a bool mask over active of the flights that ended, and the
+          centre-of-mass height above the start after each substep, (m, k).
         """
         p = self.params
         ended = np.zeros(len(active), dtype=bool)
-        if out is None:  # MuJoCo raised: the failed flights end, the others rerun
-            for i, flight in enumerate(active):
-                if int(flight) in failed_error:
-                    ended[i] = True
-                    record.steps[flight] = step
-                    record.terminated[flight] = NUMERICAL
-                    record.failure[flight] = f"MuJoCo error: {failed_error[int(flight)]}"
-            return ended
+        raised = np.zeros(len(active), dtype=bool)
+        for i, flight in enumerate(active if failed else ()):
+            if int(flight) in failed:  # MuJoCo raised: the state did not advance
+                raised[i] = ended[i] = True
+                raw.end(flight, step, NUMERICAL, f"MuJoCo error: {failed[int(flight)]}")
         qpos, qvel, force = out["qpos"], out["qvel"], out["qfrc_passive"][..., 0:3]
-        finite = np.all(np.isfinite(qpos), axis=-1) & np.all(np.isfinite(qvel), axis=-1)
-        bad = ~finite | (np.linalg.norm(qvel[..., 0:3], axis=-1) > p.divergence_speed_m_s)
-        with np.errstate(invalid="ignore"):
-            high = np.abs(self._com(qpos)[..., 2] - com0[2]) > p.altitude_limit_m
-        stops = bad.any(axis=1) | high.any(axis=1) | warned
+        with np.errstate(invalid="ignore", over="ignore"):
+            com_x, com_z = self._com_xz(qpos)
+            altitude = com_z - com0[2]
+            high = np.abs(altitude) > p.altitude_limit_m
+            # finite and slow enough: checked for the whole chunk first, in detail if not
+            speed_cap = p.divergence_speed_m_s / math.sqrt(3)
+            if np.isfinite(qpos.sum()) and np.abs(qvel[..., 0:3]).max() < speed_cap:
+                finite = np.ones(qpos.shape[:2], dtype=bool)
+                bad = np.zeros(qpos.shape[:2], dtype=bool)
+            else:
+                finite = np.isfinite(qpos).all(axis=-1) & np.isfinite(qvel).all(axis=-1)
+                speed2 = np.einsum("mki,mki->mk", qvel[..., 0:3], qvel[..., 0:3])
+                bad = ~finite | (speed2 > p.divergence_speed_m_s**2)
+            terms = score(com_x - com0[0], altitude) if score is not None else None
+        stops = (bad.any(axis=1) | high.any(axis=1) | warned) & ~raised
         # substep j of the chunk ends at global step step + j + 1
         sample_at = np.flatnonzero((step + np.arange(1, k + 1)) % self.record_steps == 0)
         samples = (step + sample_at + 1) // self.record_steps
-        going = np.flatnonzero(~stops)
-        if len(going) and len(sample_at):
-            rows = np.ix_(going, sample_at)
-            self._store(record, active[going][:, None], samples[None, :], qpos[rows],
-                        qvel[rows], com0, feather[active[going]][:, None], force[rows])
-        self._store_final(record, active[going], qpos[going, -1], com0)
+        going = np.flatnonzero(~stops & ~raised)
+        if len(going):
+            flights = active[going]
+            if terms is not None:
+                raw.score[flights] += terms[going].sum(axis=1)
+            if len(sample_at):
+                rows = np.ix_(going, sample_at)
+                raw.store(flights[:, None], samples[None, :], qpos[rows], qvel[rows],
+                          force[rows], feather[flights][:, None])
+            raw.final_qpos[flights] = qpos[going, -1]
         for i in np.flatnonzero(stops):
             flight = active[i]
             stop, reason, why = k, None, ""
@@ -371,13 +395,58 @@ class Flights:
                 stop, reason, why = int(first_high[0]) + 1, ALTITUDE, ""
             keep = sample_at[sample_at < stop]
             if stop > 0 and finite[i, stop - 1]:
-                self._store_final(record, flight, qpos[i, stop - 1], com0)
+                raw.final_qpos[flight] = qpos[i, stop - 1]
             if len(keep):
-                self._store(record, np.full(len(keep), flight),
-                            (step + keep + 1) // self.record_steps, qpos[i, keep],
-                            qvel[i, keep], com0, feather[flight], force[i, keep])
+                raw.store(flight, (step + keep + 1) // self.record_steps, qpos[i, keep],
+                          qvel[i, keep], force[i, keep], feather[flight])
+            if terms is not None:
+                raw.score[flight] += terms[i, :stop].sum()
             ended[i] = True
-            record.steps[flight] = step + stop
-            record.terminated[flight] = reason
-            record.failure[flight] = why
-        return ended
+            raw.end(flight, step + stop, reason, why)
+        return ended, altitude
+
+    def _record(self, raw: "_Raw", com0: np.ndarray) -> FlightRecord:
+        """The FlightRecord of raw samples: derived quantities computed once."""
+        b, p = self.butterfly, self.params
+        time = np.arange(raw.qpos.shape[1]) * self.record_steps * p.dt_s
+        with np.errstate(invalid="ignore"):
+            return FlightRecord(
+                time_s=time,
+                com_m=self._com(raw.qpos) - com0,
+                velocity_m_s=self._com_velocity(raw.qpos, raw.qvel),
+                pitch_rad=body_pitch(raw.qpos[..., 3:7]),
+                flap_rad=raw.qpos[..., b.flap_qpos],
+                feather_rad=raw.qpos[..., b.feather_qpos],
+                flap_target_rad=self.curve.angle(time),
+                feather_target_rad=raw.feather,
+                aero_force_n=raw.force,
+                final_com_m=self._com(raw.final_qpos) - com0,
+                final_pitch_rad=body_pitch(raw.final_qpos[..., 3:7]),
+                steps=raw.steps, score=raw.score, terminated=raw.terminated,
+                failure=raw.failure, dt_s=p.dt_s)
+
+
+class _Raw:
+    """Samples as the batch gives them (state vectors), NaN where a flight is over."""
+
+    def __init__(self, n: int, nsample: int, nq: int, nv: int):
+        self.qpos = np.full((n, nsample, nq), np.nan)
+        self.qvel = np.full((n, nsample, nv), np.nan)
+        self.force = np.full((n, nsample, 3), np.nan)
+        self.feather = np.full((n, nsample), np.nan)
+        self.final_qpos = np.full((n, nq), np.nan)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.score = np.zeros(n)
+        self.terminated = [TIME] * n
+        self.failure = [""] * n
+
+    def store(self, flights, samples, qpos, qvel, force, feather) -> None:
+        self.qpos[flights, samples] = qpos
+        self.qvel[flights, samples] = qvel
+        self.force[flights, samples] = force
+        self.feather[flights, samples] = feather
+
+    def end(self, flight: int, steps: int, reason: str, why: str) -> None:
+        self.steps[flight] = steps
+        self.terminated[flight] = reason
+        self.failure[flight] = why

@@ -1,0 +1,139 @@
+"""Evaluating a generation: every weight vector flies once, on one machine or many.
+
+``LocalExecutor`` runs a generation as one mujoco.batch.Batch over the
+machine's cores; ``RayExecutor`` splits it into chunks of particles, each a
+Batch on a Ray worker. A flight depends only on its weights, so both give the
+same bits for the same generation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any
+
+import numpy as np
+
+from papilio import config, controllers, experiments, fitness, simulation
+
+
+class ExecutorError(ValueError):
+    """An executor cannot be made; the message says what is missing."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Evaluation:
+    """One generation's results, (particles,) arrays."""
+
+    fitness: np.ndarray
+    """H of eq. 5 on the paper's scale; -inf for numerical failures."""
+    steps: np.ndarray
+    final_x_m: np.ndarray
+    final_z_m: np.ndarray
+    terminated: list[str]
+
+    @staticmethod
+    def concatenate(parts: list["Evaluation"]) -> "Evaluation":
+        return Evaluation(
+            fitness=np.concatenate([p.fitness for p in parts]),
+            steps=np.concatenate([p.steps for p in parts]),
+            final_x_m=np.concatenate([p.final_x_m for p in parts]),
+            final_z_m=np.concatenate([p.final_z_m for p in parts]),
+            terminated=[t for p in parts for t in p.terminated])
+
+
+@functools.lru_cache(maxsize=4)
+def flights_for(config_toml: str, nthread: int) -> simulation.Flights:
+    """The Flights of a config, built once per process (workers reuse theirs)."""
+    import tomllib
+
+    run_config = config.from_dict(tomllib.loads(config_toml))
+    butterfly, curve = experiments.build(run_config)
+    return simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread)
+
+
+def fly_weights(config_toml: str, weights: np.ndarray, variant: str, nthread: int,
+                progress=None) -> tuple[simulation.FlightRecord, np.ndarray]:
+    """Fly one flight per weight vector (rows of weights); return the record and H."""
+    flights = flights_for(config_toml, nthread)
+    controller = controllers.NeuralFeathering(
+        weights, flights.butterfly.butterfly.feather_range_rad)
+    score = fitness.Eq5(variant, flights.params.dt_s,
+                        altitude_limit_m=flights.params.altitude_limit_m)
+    record = flights.run(len(weights), controller, progress=progress, score=score)
+    return record, fitness.flight_fitness(record)
+
+
+def evaluate_chunk(config_toml: str, weights: np.ndarray, variant: str,
+                   nthread: int) -> Evaluation:
+    """Evaluate weight vectors (rows) in one Batch."""
+    record, h = fly_weights(config_toml, weights, variant, nthread)
+    return Evaluation(fitness=h, steps=record.steps.copy(),
+                      final_x_m=record.final_com_m[:, 0].copy(),
+                      final_z_m=record.final_com_m[:, 2].copy(),
+                      terminated=list(record.terminated))
+
+
+class LocalExecutor:
+    """A generation as one Batch on this machine's cores."""
+
+    name = "local"
+
+    def __init__(self, nthread: int = 0):
+        self.nthread = nthread
+
+    def evaluate(self, config_toml: str, weights: np.ndarray, variant: str) -> Evaluation:
+        return evaluate_chunk(config_toml, weights, variant, self.nthread)
+
+    def close(self) -> None:
+        pass
+
+
+class RayExecutor:
+    """A generation split over a Ray cluster: chunks of particles, a Batch each.
+
+    Args:
+      address: the cluster to join ('auto', 'ray://host:10001', ...); None
+        uses the Ray instance this process already started, or starts a local one.
+      tasks: how many chunks to split a generation into (default: the
+        cluster's CPUs / cpus_per_task, at most one particle per chunk).
+      cpus_per_task: CPUs (Batch threads) of each chunk.
+    """
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, tasks: int | None = None,
+                 cpus_per_task: int = 1):
+        try:
+            import ray
+        except ImportError:
+            raise ExecutorError("the ray executor needs Ray: pip install 'papilio[ray]'") from None
+        self._ray = ray
+        if not ray.is_initialized():
+            ray.init(address=address, log_to_driver=False)
+        self.cpus_per_task = cpus_per_task
+        if tasks is None:
+            tasks = max(1, int(ray.cluster_resources().get("CPU", 1)) // cpus_per_task)
+        self.tasks = tasks
+        self._remote = ray.remote(num_cpus=cpus_per_task)(evaluate_chunk)
+
+    def evaluate(self, config_toml: str, weights: np.ndarray, variant: str) -> Evaluation:
+        chunks = [c for c in np.array_split(weights, min(self.tasks, len(weights))) if len(c)]
+        futures = [self._remote.remote(config_toml, chunk, variant, self.cpus_per_task)
+                   for chunk in chunks]
+        return Evaluation.concatenate(self._ray.get(futures))
+
+    def close(self) -> None:
+        pass
+
+
+EXECUTORS = ("local", "ray")
+
+
+def make(name: str, nthread: int = 0, address: str | None = None, **options: Any):
+    """An executor by name: 'local' or 'ray'."""
+    if name == "local":
+        return LocalExecutor(nthread)
+    if name == "ray":
+        return RayExecutor(address=address, **options)
+    raise ExecutorError(f"unknown executor {name!r}; choose one of: {', '.join(EXECUTORS)}")

@@ -1,0 +1,212 @@
+"""Experiment 2: the feathering network's weights found by PSO (or CMA-ES).
+
+Each generation flies every particle's weights once (an executor: one Batch
+here, or chunks on a Ray cluster), tells the optimiser their fitness H (eq. 5),
+appends the generation to ``generations.jsonl`` and then replaces
+``checkpoint.json`` atomically. ``--resume`` continues from the checkpoint and
+ends with exactly the result of an uninterrupted run: generations that were
+logged after the last checkpoint are dropped and flown again, and flights
+depend only on their weights.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import time
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+import papilio
+from papilio import (analysis, config, controllers, evaluation, experiments, optimizers,
+                     plots, runs)
+
+LOG = "generations.jsonl"
+CHECKPOINT = "checkpoint.json"
+WEIGHTS = "best_weights.json"
+SUMMARY = "summary.json"
+PLOTS = ("fitness.png", "feathering.png", "track.png", "pitch.png")
+
+
+class OptimizationError(ValueError):
+    """A run folder that cannot be started or resumed; the message says why."""
+
+
+def _write_atomic(path: pathlib.Path, text: str) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
+    with open(temporary, "w") as file:
+        file.write(text)
+        file.flush()
+        os.fsync(file.fileno())
+    os.replace(temporary, path)
+
+
+def _read_log(path: pathlib.Path, generations: int) -> list[dict]:
+    """The first `generations` complete records of the log, rewriting it to them."""
+    records = []
+    if path.exists():
+        for line in path.read_text().splitlines():
+            if len(records) == generations:
+                break
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError:
+                break  # a line cut short by an interruption: flown again
+    if len(records) != generations:
+        raise OptimizationError(f"{path} holds {len(records)} complete generations but the"
+                                f" checkpoint has {generations}: the run folder is damaged")
+    _write_atomic(path, "".join(json.dumps(r) + "\n" for r in records))
+    return records
+
+
+def _load_checkpoint(out: pathlib.Path, config_toml: str) -> dict:
+    path = out / CHECKPOINT
+    if not path.exists():
+        raise OptimizationError(f"{out} has no {CHECKPOINT}: it is not an optimize run folder"
+                                " (or it was stopped before its first generation; start it"
+                                " again without --resume)")
+    try:
+        checkpoint = json.loads(path.read_text())
+        checkpoint["generation"], checkpoint["optimizer"]
+    except (json.JSONDecodeError, KeyError, TypeError):
+        raise OptimizationError(f"{path} is corrupt: it cannot be resumed") from None
+    if checkpoint.get("papilio_version") != papilio.__version__:
+        raise OptimizationError(
+            f"{out} was written by papilio {checkpoint.get('papilio_version')}, this is"
+            f" {papilio.__version__}: resume it with that version")
+    if checkpoint.get("config_toml") != config_toml:
+        raise OptimizationError(f"{out} was run with another configuration (its config.toml):"
+                                " resume it without --config")
+    return checkpoint
+
+
+def optimize(run_config: config.RunConfig, out: pathlib.Path, resume: bool = False,
+             executor=None, progress: Callable[[int, int, dict], None] | None = None,
+             stop_after: int | None = None) -> dict | None:
+    """Run (or resume) experiment 2 into the run folder out.
+
+    Args:
+      run_config: the configuration ([optimize] and [search] included). On
+        resume, that of the run folder.
+      executor: a LocalExecutor (default) or RayExecutor.
+      progress: called as progress(generation, generations, record) after each.
+      stop_after: stop (as an interruption would) after this many generations
+        in this call; None runs to the end.
+
+    Returns:
+      The summary, or None when stopped early by stop_after.
+    """
+    out = pathlib.Path(out)
+    executor = executor or evaluation.LocalExecutor()
+    config_toml = config.dumps(run_config)
+    search, settings = run_config.search, run_config.optimize
+    start = time.perf_counter()
+    if resume:
+        checkpoint = _load_checkpoint(out, config_toml)
+        optimizer = optimizers.restore(checkpoint["optimizer"])
+        history = _read_log(out / LOG, optimizer.generation)
+        wall_before = float(checkpoint.get("wall_s", 0.0))
+    else:
+        if out.exists() and any(out.iterdir()):
+            raise OptimizationError(f"output folder {out} already exists: choose another --out,"
+                                    " or continue it with --resume")
+        run_config.validate()
+        out.mkdir(parents=True, exist_ok=True)
+        (out / experiments.CONFIG).write_text(config_toml)
+        (out / LOG).write_text("")
+        optimizer = optimizers.make(settings.optimizer, controllers.NeuralFeathering.NWEIGHT,
+                                    search, settings.seed)
+        history, wall_before = [], 0.0
+
+    done_now = 0
+    while optimizer.generation < search.iterations:
+        if stop_after is not None and done_now >= stop_after:
+            return None
+        weights = optimizer.ask()
+        result = executor.evaluate(config_toml, weights, settings.fitness)
+        record = optimizer.tell(result.fitness)
+        record["steps"] = result.steps.tolist()
+        record["final_x_m"] = result.final_x_m.tolist()
+        record["terminated"] = result.terminated
+        with open(out / LOG, "a") as log:
+            log.write(json.dumps(record) + "\n")
+            log.flush()
+            os.fsync(log.fileno())
+        history.append(record)
+        _write_atomic(out / CHECKPOINT, json.dumps({
+            "papilio_version": papilio.__version__, "config_toml": config_toml,
+            "generation": optimizer.generation, "optimizer": optimizer.state(),
+            "wall_s": wall_before + time.perf_counter() - start}))
+        done_now += 1
+        if progress:
+            progress(optimizer.generation, search.iterations, record)
+
+    wall = wall_before + time.perf_counter() - start
+    return _finish(run_config, config_toml, out, optimizer, history, wall)
+
+
+def _finish(run_config: config.RunConfig, config_toml: str, out: pathlib.Path,
+            optimizer, history: list[dict], wall_s: float) -> dict:
+    """Fly the best weights once more with full records; write weights, summary, plots."""
+    best = np.asarray(optimizer.best_position)
+    record, h = evaluation.fly_weights(config_toml, best[None, :], run_config.optimize.fitness,
+                                       nthread=1)
+    flapping_only = evaluation.flights_for(config_toml, 1).run(1)
+    flight = analysis.flight_summary(record)
+    best_per_generation = [max(r["fitness"]) for r in history]
+    summary = {
+        "experiment": "feathering_network",
+        "optimizer": run_config.optimize.optimizer,
+        "fitness_variant": run_config.optimize.fitness,
+        "seed": run_config.optimize.seed,
+        "particles": run_config.search.particles,
+        "generations": len(history),
+        "initial_best_H": best_per_generation[0],
+        "final_best_H": optimizer.best_fitness,
+        "replayed_best_H": float(h[0]),
+        "best_forward_speed_mps": flight["mean_forward_speed_mps"],
+        "best_final_x_m": flight["final_x_m"],
+        "best_final_z_m": flight["final_z_m"],
+        "best_sim_time_s": flight["sim_time_s"],
+        "best_terminated": flight["terminated"],
+        "wall_s": wall_s,
+        "papilio_version": papilio.__version__,
+        "mujoco_version": mujoco.__version__,
+    }
+    weights = {
+        "layout": "4-4-1 network: [0:16] hidden weights (unit i, input j at 4 i + j),"
+                  " [16:20] hidden biases, [20:24] output weights, [24] output bias;"
+                  " inputs pitch/(pi/2), altitude/0.5 m, flap/(pi/2), flap state",
+        "papilio_version": papilio.__version__,
+        "weights": best.tolist(),
+        "H": optimizer.best_fitness,
+    }
+    runs.write_npz(out / experiments.TRAJECTORY, experiments.trajectory_arrays(record))
+    _write_atomic(out / WEIGHTS, json.dumps(weights, indent=2) + "\n")
+    plots.fitness_history(history, out / PLOTS[0])
+    plots.feathering(record, out / PLOTS[1])
+    plots.track(record, out / PLOTS[2], altitude_limit_m=run_config.flight.altitude_limit_m,
+                label="optimised", overlay=(flapping_only, "flapping only"))
+    plots.pitch(record, out / PLOTS[3])
+    _write_atomic(out / SUMMARY, json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def load_weights(run_dir: pathlib.Path) -> np.ndarray:
+    """The best weights of an optimize run folder, checked for the network's size."""
+    path = pathlib.Path(run_dir) / WEIGHTS
+    try:
+        weights = np.asarray(json.loads(path.read_text())["weights"], dtype=float)
+    except OSError:
+        raise OptimizationError(f"{path} not found: --weights takes a finished"
+                                " `papilio optimize` run folder") from None
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+        raise OptimizationError(f"{path} is corrupt") from None
+    if weights.shape != (controllers.NeuralFeathering.NWEIGHT,):
+        raise OptimizationError(
+            f"{path} holds {weights.size} weights; the 4-4-1 network needs"
+            f" {controllers.NeuralFeathering.NWEIGHT}")
+    return weights

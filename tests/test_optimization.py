@@ -1,0 +1,178 @@
+"""`papilio optimize`: the run folder, checkpoints, resume, replay, and errors."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from papilio import cli, config, evaluation, optimization
+
+SMALL = """
+[flight]
+duration_s = 0.1
+[search]
+particles = 4
+iterations = {iterations}
+[optimize]
+seed = 3
+"""
+
+
+def small_config(tmp_path, iterations=4, name="small.toml"):
+    path = tmp_path / name
+    path.write_text(SMALL.format(iterations=iterations))
+    return path
+
+
+def optimize(tmp_path, *args, out="run"):
+    return cli.main(["optimize", "--out", str(tmp_path / out), "--quiet", "--threads", "1",
+                     *args])
+
+
+def lines(path):
+    return path.read_text().splitlines()
+
+
+def test_optimize_writes_the_run_folder(tmp_path):
+    assert optimize(tmp_path, "--config", str(small_config(tmp_path))) == 0
+    out = tmp_path / "run"
+    for name in ("config.toml", "generations.jsonl", "checkpoint.json", "best_weights.json",
+                 "summary.json", "trajectory.npz", *optimization.PLOTS):
+        assert (out / name).exists(), name
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("initial_best_H", "final_best_H", "best_forward_speed_mps", "best_final_z_m",
+                "best_sim_time_s", "generations", "wall_s"):
+        assert key in summary
+    assert summary["generations"] == 4
+    assert summary["final_best_H"] >= summary["initial_best_H"]
+    assert summary["replayed_best_H"] == summary["final_best_H"]  # same bits when replayed
+    log = [json.loads(line) for line in lines(out / "generations.jsonl")]
+    assert [r["generation"] for r in log] == [0, 1, 2, 3]
+    assert np.array(log[0]["positions"]).shape == (4, 25)
+    assert np.array(log[0]["velocities"]).shape == (4, 25)
+
+
+def test_same_seed_same_run(tmp_path):
+    cfg = str(small_config(tmp_path, iterations=2))
+    assert optimize(tmp_path, "--config", cfg, out="a") == 0
+    assert optimize(tmp_path, "--config", cfg, out="b") == 0
+    assert lines(tmp_path / "a" / "generations.jsonl") == lines(tmp_path / "b" /
+                                                                "generations.jsonl")
+
+
+def test_resume_after_a_stop_ends_as_an_uninterrupted_run(tmp_path):
+    run_config = config.load(small_config(tmp_path))
+    whole = optimization.optimize(run_config, tmp_path / "whole",
+                                  executor=evaluation.LocalExecutor(1))
+    assert optimization.optimize(run_config, tmp_path / "part", stop_after=2,
+                                 executor=evaluation.LocalExecutor(1)) is None
+    # an interruption while appending the next generation leaves half a line
+    with open(tmp_path / "part" / "generations.jsonl", "a") as log:
+        log.write('{"generation": 2, "posi')
+    resumed = optimization.optimize(config.load(tmp_path / "part" / "config.toml"),
+                                    tmp_path / "part", resume=True,
+                                    executor=evaluation.LocalExecutor(1))
+    assert resumed["final_best_H"] == whole["final_best_H"]
+    assert lines(tmp_path / "part" / "generations.jsonl") == lines(tmp_path / "whole" /
+                                                                   "generations.jsonl")
+    assert (tmp_path / "part" / "best_weights.json").read_text() == (
+        tmp_path / "whole" / "best_weights.json").read_text()
+
+
+def test_resume_after_a_kill(tmp_path):
+    cfg = small_config(tmp_path, iterations=40)
+    out = tmp_path / "killed"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "papilio.cli", "optimize", "--config", str(cfg), "--out",
+         str(out), "--quiet", "--threads", "1"], stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        try:
+            if json.loads((out / "checkpoint.json").read_text())["generation"] >= 3:
+                break
+        except (OSError, ValueError, KeyError):
+            pass
+        time.sleep(0.01)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert not (out / "summary.json").exists(), "the run ended before it could be killed"
+    assert cli.main(["optimize", "--resume", str(out), "--quiet", "--threads", "1"]) == 0
+    assert optimize(tmp_path, "--config", str(cfg), out="whole") == 0
+    assert lines(out / "generations.jsonl") == lines(tmp_path / "whole" / "generations.jsonl")
+    assert (out / "best_weights.json").read_text() == (
+        tmp_path / "whole" / "best_weights.json").read_text()
+
+
+def test_fly_replays_the_best_weights(tmp_path):
+    assert optimize(tmp_path, "--config", str(small_config(tmp_path, iterations=2))) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert cli.main(["fly", "--weights", str(tmp_path / "run"), "--out",
+                     str(tmp_path / "replay"), "--quiet"]) == 0
+    replay = json.loads((tmp_path / "replay" / "summary.json").read_text())
+    assert replay["experiment"] == "feathering_network"
+    assert replay["H"] == summary["final_best_H"]
+    assert replay["sim_time_s"] == summary["best_sim_time_s"]
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda out: (out / "checkpoint.json").unlink(), "no checkpoint.json"),
+    (lambda out: (out / "checkpoint.json").write_text("{not json"), "corrupt"),
+    (lambda out: (out / "config.toml").write_text(
+        (out / "config.toml").read_text().replace("duration_s = 0.1", "duration_s = 0.2")),
+     "another configuration"),
+    (lambda out: (out / "generations.jsonl").write_text(""), "damaged"),
+])
+def test_damaged_run_folder_is_not_resumed(tmp_path, capsys, damage, message):
+    run_config = config.load(small_config(tmp_path))
+    optimization.optimize(run_config, tmp_path / "run", stop_after=2,
+                          executor=evaluation.LocalExecutor(1))
+    damage(tmp_path / "run")
+    before = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir()}
+    assert cli.main(["optimize", "--resume", str(tmp_path / "run"), "--quiet"]) == 2
+    assert message in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir()} == before
+
+
+def test_checkpoint_from_another_version_is_refused(tmp_path, capsys):
+    run_config = config.load(small_config(tmp_path))
+    optimization.optimize(run_config, tmp_path / "run", stop_after=1,
+                          executor=evaluation.LocalExecutor(1))
+    path = tmp_path / "run" / "checkpoint.json"
+    checkpoint = json.loads(path.read_text())
+    checkpoint["papilio_version"] = "0.0.1"
+    path.write_text(json.dumps(checkpoint))
+    assert cli.main(["optimize", "--resume", str(tmp_path / "run"), "--quiet"]) == 2
+    assert "papilio 0.0.1" in capsys.readouterr().err
+
+
+def test_existing_folder_is_not_overwritten(tmp_path, capsys):
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "mine.txt").write_text("keep")
+    assert optimize(tmp_path, "--config", str(small_config(tmp_path))) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert [p.name for p in (tmp_path / "run").iterdir()] == ["mine.txt"]
+
+
+def test_bad_settings_are_refused_before_anything_is_written(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[optimize]\noptimizer = 'annealing'\n")
+    assert optimize(tmp_path, "--config", str(bad)) == 2
+    assert "unknown optimizer 'annealing'" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+    assert optimize(tmp_path, "--config", str(small_config(tmp_path)), "--particles", "1") == 2
+    assert "optimize.particles" in capsys.readouterr().err
+
+
+def test_weights_of_the_wrong_length_are_refused(tmp_path, capsys):
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "best_weights.json").write_text(json.dumps({"weights": [0.0] * 24}))
+    assert cli.main(["fly", "--weights", str(folder), "--out", str(tmp_path / "f")]) == 2
+    assert "needs 25" in capsys.readouterr().err
+    assert not (tmp_path / "f").exists()

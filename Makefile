@@ -27,6 +27,7 @@ test: install
 
 bench: install
 	$(BIN)/python benchmarks/flight_speed.py
+	$(BIN)/python benchmarks/generation_speed.py
 
 clean:
 	rm -rf build runs .pytest_cache

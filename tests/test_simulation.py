@@ -111,3 +111,15 @@ def test_timestep_must_match_the_model(butterfly, curve):
 def test_control_period_must_be_a_multiple_of_dt():
     with pytest.raises(simulation.SimulationError, match="control_dt_s"):
         dataclasses.replace(SHORT, control_dt_s=1.05e-4).validate()
+
+
+def test_fast_centre_of_mass_matches_the_full_rotation(butterfly, curve):
+    flights = simulation.Flights(butterfly, curve, SHORT)
+    qpos = np.random.default_rng(0).normal(size=(5, 7, butterfly.model.nq))
+    qpos[..., 3:7] /= np.linalg.norm(qpos[..., 3:7], axis=-1, keepdims=True)
+    for ipos in (flights._body_ipos, np.array([0.3, -0.7, 1.1])):
+        flights._body_ipos, flights._com_forms = ipos, flights._quadratic_forms(ipos)
+        com_x, com_z = flights._com_xz(qpos)
+        com = flights._com(qpos)
+        np.testing.assert_allclose(com_x, com[..., 0], atol=1e-14)
+        np.testing.assert_allclose(com_z, com[..., 2], atol=1e-14)

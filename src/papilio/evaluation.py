@@ -109,7 +109,8 @@ class RayExecutor:
         except ImportError:
             raise ExecutorError("the ray executor needs Ray: pip install 'papilio[ray]'") from None
         self._ray = ray
-        if not ray.is_initialized():
+        self._started = not ray.is_initialized()
+        if self._started:
             ray.init(address=address, log_to_driver=False)
         self.cpus_per_task = cpus_per_task
         if tasks is None:
@@ -124,7 +125,9 @@ class RayExecutor:
         return Evaluation.concatenate(self._ray.get(futures))
 
     def close(self) -> None:
-        pass
+        """Leave the Ray instance this executor started; keep one it joined."""
+        if self._started:
+            self._ray.shutdown()
 
 
 EXECUTORS = ("local", "ray")

@@ -42,7 +42,6 @@ def track(record: FlightRecord, path: pathlib.Path, flight: int = 0,
     axes.set_ylabel("z, altitude relative to start [m]")
     axes.set_title(f"Body track, {record.sim_time_s[flight]:.2f} s "
                    f"({record.terminated[flight]})")
-    axes.set_aspect("equal", adjustable="datalim")
     axes.legend(loc="best", fontsize=8)
     figure.colorbar(points, ax=axes, label="time [s]")
     _save(figure, path)

@@ -169,6 +169,16 @@ def _rotate(quat: np.ndarray, vector: np.ndarray) -> np.ndarray:
     return vector + quat[..., :1] * t + _cross(u, t)
 
 
+def _rotate_unnormalised(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """q v q* for any quaternion q (a quadratic form in q; equals R(q) v when |q| = 1)."""
+    w, x, y, z = q
+    matrix = np.array([
+        [w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z]])
+    return matrix @ v
+
+
 class Flights:
     """Runs batches of flights of one butterfly model.
 
@@ -199,6 +209,7 @@ class Flights:
         self.record_steps = params.steps(params.record_dt_s, "record_dt_s")
         body = model.body(butterfly.body_id)
         self._body_ipos = body.ipos.copy()
+        self._com_forms = self._quadratic_forms(self._body_ipos)
         self._qpos0 = self.initial_qpos()
         self._qvel0 = self.initial_qvel()
         # servo commands for the flapping joints, one per physics step
@@ -236,21 +247,30 @@ class Flights:
         return qvel[..., 0:3] + _cross(omega, arm)
 
     def _com_xz(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """x and z of the body's centre of mass, qpos + R ipos: the two the flight
-        checks every step, written out (cheaper than a full rotation here)."""
-        w, x, y, z = qpos[..., 3], qpos[..., 4], qpos[..., 5], qpos[..., 6]
-        ix, iy, iz = self._body_ipos
-        com_x, com_z = qpos[..., 0].copy(), qpos[..., 2].copy()
-        if ix:  # the terms of a zero component are skipped: usually only ix is not
-            com_x += (1 - 2 * (y * y + z * z)) * ix
-            com_z += 2 * (x * z - w * y) * ix
-        if iy:
-            com_x += 2 * (x * y - w * z) * iy
-            com_z += 2 * (y * z + w * x) * iy
-        if iz:
-            com_x += 2 * (x * z + w * y) * iz
-            com_z += (1 - 2 * (x * x + y * y)) * iz
-        return com_x, com_z
+        """x and z of the body's centre of mass, the two the flight checks every step.
+
+        For a unit quaternion q, (R(q) ipos)_i = q^T A_i q with A_i a constant
+        4 x 4 matrix, so both come from one matrix product (cheaper here than a
+        rotation written out element by element).
+        """
+        quat = qpos[..., 3:7]
+        quadratic = (quat @ self._com_forms).reshape(*quat.shape[:-1], 2, 4)
+        offset = np.einsum("...ij,...j->...i", quadratic, quat)
+        return qpos[..., 0] + offset[..., 0], qpos[..., 2] + offset[..., 1]
+
+    @staticmethod
+    def _quadratic_forms(vector: np.ndarray) -> np.ndarray:
+        """(4, 8): the matrices A_x and A_z side by side, (R(q) v)_i = q^T A_i q."""
+        forms = np.zeros((2, 4, 4))
+        basis = np.eye(4)
+        for a in range(4):
+            for b in range(4):  # polarise: q^T A q = R(q) v for unit q, symmetric A
+                q_sum = basis[a] + basis[b]
+                q_diff = basis[a] - basis[b]
+                value = (_rotate_unnormalised(q_sum, vector)
+                         - _rotate_unnormalised(q_diff, vector)) / 4
+                forms[:, a, b] = value[[0, 2]]
+        return np.concatenate([forms[0], forms[1]], axis=1)
 
     def run(self, n: int, controller: controllers.Controller | None = None,
             progress: Callable[[int, int], None] | None = None,
@@ -292,7 +312,7 @@ class Flights:
             k = min(chunk, nstep - step)
             if controller.closed_loop or step == 0:
                 feather[active] = np.clip(controller(self._observe(
-                    step * p.dt_s, active, state, altitude)), feather_lo, feather_hi)
+                    step, active, state, altitude)), feather_lo, feather_hi)
             control = np.empty((len(active), k, model.nu))
             control[:, :, b.flap_ctrl] = self._flap_command[step:step + k, None]
             control[:, :, b.feather_ctrl] = feather[active, None, None]
@@ -306,8 +326,8 @@ class Flights:
             except mjbatch.SimulationError as error:  # the other flights ran to completion
                 failed = {int(i): sim.error(int(i)) for i in error.ids}
             warned = np.zeros(len(active), dtype=bool)
-            if warnings.sum() != warnings_before:
-                warned = warnings[active].sum(axis=1) > 0
+            if warnings.sum() != warnings_before:  # a warning ends its flight, so every
+                warned = warnings[active].sum(axis=1) > 0  # count here is from this chunk
             ended, chunk_altitude = self._end_flights(raw, active, step, k, out, com0, feather,
                                                       warned, failed, score)
             step += k
@@ -319,15 +339,15 @@ class Flights:
         raw.steps[active] = nstep
         return self._record(raw, com0)
 
-    def _observe(self, time_s: float, flights: np.ndarray, qpos: np.ndarray,
+    def _observe(self, step: int, flights: np.ndarray, qpos: np.ndarray,
                  altitude: np.ndarray) -> controllers.Observation:
         return controllers.Observation(
-            time_s=time_s,
+            time_s=step * self.params.dt_s,
             flight=flights,
             pitch_rad=body_pitch(qpos[:, 3:7]),
             altitude_m=altitude,
             flap_rad=qpos[:, self.butterfly.flap_qpos[0]],
-            flap_state=np.full(len(qpos), self._flap_state[round(time_s / self.params.dt_s)]))
+            flap_state=np.full(len(qpos), self._flap_state[step]))
 
     def _end_flights(self, raw: "_Raw", active: np.ndarray, step: int, k: int, out: dict,
                      com0: np.ndarray, feather: np.ndarray, warned: np.ndarray,

@@ -14,7 +14,6 @@ import dataclasses
 import math
 from typing import Callable, Protocol
 
-import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 

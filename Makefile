@@ -18,11 +18,18 @@ install: $(BIN)/python
 demo: install
 	$(BIN)/papilio fly --out runs/demo --overwrite
 	$(BIN)/papilio model --out runs/demo/butterfly.xml
+	$(BIN)/papilio render runs/demo --out runs/demo/flight.mp4
+	$(BIN)/papilio export runs/demo --out runs/demo/flight.glb
 	$(BIN)/papilio stability
-	@echo "experiment 1 is in runs/demo (summary.json, trajectory.npz, *.png);"
+	@echo "experiment 1 is in runs/demo (summary.json, trajectory.npz, *.png, flight.mp4, flight.glb);"
 	@echo "open the model with: $(BIN)/python -m mujoco.viewer --mjcf runs/demo/butterfly.xml"
 
-test: install
+# the Khronos glTF validator the tests run (npm, pinned by the lockfile)
+tools/node_modules: tools/package.json tools/package-lock.json
+	cd tools && npm ci --no-audit --no-fund
+	touch tools/node_modules
+
+test: install tools/node_modules
 	$(BIN)/python -m pytest -q
 
 bench: install

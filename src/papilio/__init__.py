@@ -8,4 +8,13 @@ This module stays light on purpose: MuJoCo imports ``papilio._native`` through
 its ``mujoco.plugins`` entry point while it is itself being imported.
 """
 
+import os
+import sys
+
 __version__ = "0.1.0"
+
+# Offscreen rendering on a machine without a display: MuJoCo reads MUJOCO_GL
+# when it is first imported, so papilio sets its default (EGL) here, before
+# any papilio module imports mujoco. An explicit MUJOCO_GL always wins.
+if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")

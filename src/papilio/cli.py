@@ -9,12 +9,13 @@ import pathlib
 import sys
 import tempfile
 
-from papilio import (aero, config, evaluation, experiments, flapping, model, morphology,
-                     optimization, optimizers, runs, simulation, stability)
+from papilio import (aero, config, evaluation, experiments, flapping, gltf, model, morphology,
+                     optimization, optimizers, replay, runs, simulation, stability, video)
 
 _ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
            flapping.FlappingError, aero.AeroError, model.ModelError, simulation.SimulationError,
-           optimization.OptimizationError, optimizers.OptimizerError, evaluation.ExecutorError)
+           optimization.OptimizationError, optimizers.OptimizerError, evaluation.ExecutorError,
+           replay.ReplayError, video.VideoError)
 
 
 def _positive(text: str) -> float:
@@ -153,6 +154,37 @@ def _optimize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _render(args: argparse.Namespace) -> int:
+    out = args.out or args.run_dirs[0] / "flight.mp4"
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+        bar = tqdm(unit="frame", desc="render", file=sys.stderr)
+
+    def progress(done: int, total: int) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+
+    try:
+        result = video.render_mp4(args.run_dirs, out, width=args.width, height=args.height,
+                                  fps=args.fps, slowmo=args.slowmo, trail=not args.no_trail,
+                                  progress=progress if bar is not None else None)
+    finally:
+        if bar is not None:
+            bar.close()
+    print(f"{out}: {result['frames']} frames, {result['video_s']:.2f} s of video of"
+          f" {result['duration_s']:.2f} s of flight ({result['frames'] / result['render_s']:.0f}"
+          " frames/s)")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    out = args.out or args.run_dirs[0] / "flight.glb"
+    gltf.export_glb(args.run_dirs, out, fps=args.fps)
+    print(f"{out}: animated glTF 2.0 binary ({out.stat().st_size / 1e6:.2f} MB), Y-up, metres")
+    return 0
+
+
 def _model(args: argparse.Namespace) -> int:
     run_config = _run_config(args)
     butterfly, _ = experiments.build(run_config)
@@ -223,6 +255,29 @@ def parser() -> argparse.ArgumentParser:
                      help="Batch threads of the local executor (default 0: one per CPU)")
     opt.add_argument("--quiet", action="store_true", help="no progress bar")
     opt.set_defaults(run=_optimize)
+
+    render = commands.add_parser("render", help="an MP4 of one or more flights")
+    render.add_argument("run_dirs", type=pathlib.Path, nargs="+", metavar="RUN_DIR",
+                        help="run folders of papilio fly or optimize, shown together")
+    render.add_argument("--out", type=pathlib.Path,
+                        help="MP4 to write (default: RUN_DIR/flight.mp4 of the first)")
+    render.add_argument("--width", type=int, default=640, help="pixels (default 640)")
+    render.add_argument("--height", type=int, default=480, help="pixels (default 480)")
+    render.add_argument("--fps", type=_positive, default=30.0, help="frames/s (default 30)")
+    render.add_argument("--slowmo", type=_positive, default=1.0,
+                        help="times slower than real time (default 1: real time)")
+    render.add_argument("--no-trail", action="store_true", help="do not draw the track")
+    render.add_argument("--quiet", action="store_true", help="no progress bar")
+    render.set_defaults(run=_render)
+
+    export = commands.add_parser("export", help="an animated glTF (.glb) of flights")
+    export.add_argument("run_dirs", type=pathlib.Path, nargs="+", metavar="RUN_DIR")
+    export.add_argument("--format", choices=("glb",), default="glb", help="glb (glTF 2.0)")
+    export.add_argument("--out", type=pathlib.Path,
+                        help=".glb to write (default: RUN_DIR/flight.glb of the first)")
+    export.add_argument("--fps", type=_positive, default=60.0,
+                        help="animation samples per second (default 60)")
+    export.set_defaults(run=_export)
 
     mjcf = commands.add_parser("model", help="write the butterfly as MJCF")
     _add_config_options(mjcf)

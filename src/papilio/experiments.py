@@ -35,6 +35,7 @@ def trajectory_arrays(record: simulation.FlightRecord, flight: int = 0) -> dict[
     """The arrays of one flight as stored in trajectory.npz (SI units, rad)."""
     return {
         "time_s": record.time_s,
+        "qpos": record.qpos[flight],
         "com_m": record.com_m[flight],
         "velocity_m_s": record.velocity_m_s[flight],
         "pitch_rad": record.pitch_rad[flight],

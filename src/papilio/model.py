@@ -115,9 +115,14 @@ def _build_spec(butterfly: morphology.ButterflyParams, aero_params: aero.AeroPar
     spec.stat.center = [0.0, 0.0, START_HEIGHT_M]
     instance = aero.add_instance(spec, aero_params) if with_plugin else None
 
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.55, 0.55, 0.55]
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=256, height=256,
+                     rgb1=[0.55, 0.72, 0.92], rgb2=[0.95, 0.97, 1.0])
     grid = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                             builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
-                            rgb1=[0.35, 0.45, 0.35], rgb2=[0.30, 0.40, 0.30])
+                            rgb1=[0.55, 0.68, 0.45], rgb2=[0.48, 0.62, 0.40])
     ground = spec.add_material(name="ground", texrepeat=[20, 20])
     ground.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = grid.name
     world = spec.worldbody

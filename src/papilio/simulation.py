@@ -102,6 +102,9 @@ class FlightRecord:
 
     time_s: np.ndarray
     """(S,) sample times, s."""
+    qpos: np.ndarray
+    """(n, S, nq) the model's state vector at each sample (NaN after the end):
+    the full pose, for renderers and exporters."""
     com_m: np.ndarray
     """(n, S, 3) body centre of mass relative to its start, m."""
     velocity_m_s: np.ndarray
@@ -431,6 +434,7 @@ class Flights:
         with np.errstate(invalid="ignore"):
             return FlightRecord(
                 time_s=time,
+                qpos=raw.qpos,
                 com_m=self._com(raw.qpos) - com0,
                 velocity_m_s=self._com_velocity(raw.qpos, raw.qvel),
                 pitch_rad=body_pitch(raw.qpos[..., 3:7]),

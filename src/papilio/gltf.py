@@ -1,0 +1,160 @@
+"""A flight as an animated glTF 2.0 binary (.glb) for CG tools and the web.
+
+One mesh per rigid body (the body and the two wings) from the model's own
+geometry, flat-shaded, and one node per body animated by translation and
+rotation channels sampled from the simulated trajectory. glTF is Y-up in
+metres: MuJoCo's (x forward, y left, z up) becomes glTF's (x, z, -y), so the
+butterfly flies along +x with +y up. Rotations are glTF's (x, y, z, w).
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import tempfile
+
+import mujoco
+import numpy as np
+import pygltflib
+
+from papilio import model, replay
+
+_BODIES = (model.BODY, *model.WINGS)
+
+
+def _y_up(vectors: np.ndarray) -> np.ndarray:
+    """MuJoCo's z-up vectors (..., 3) in glTF's y-up frame."""
+    return np.stack([vectors[..., 0], vectors[..., 2], -vectors[..., 1]], axis=-1)
+
+
+def _y_up_quat(quat: np.ndarray) -> np.ndarray:
+    """MuJoCo quaternions (..., 4) w x y z as glTF rotations x y z w in the y-up frame:
+    the same rotation about the axis mapped like a vector."""
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    return np.stack([x, z, -y, w], axis=-1)
+
+
+def _body_mesh(m: mujoco.MjModel, body: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat-shaded triangles of a body's mesh geoms in its frame: positions and
+    normals (3 per face, y-up), float32."""
+    positions, normals = [], []
+    start = m.body_geomadr[body]
+    for geom in range(start, start + m.body_geomnum[body]):
+        if m.geom_type[geom] != mujoco.mjtGeom.mjGEOM_MESH:
+            continue
+        mesh = m.geom_dataid[geom]
+        vertices = m.mesh_vert[m.mesh_vertadr[mesh]:m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]]
+        faces = m.mesh_face[m.mesh_faceadr[mesh]:m.mesh_faceadr[mesh] + m.mesh_facenum[mesh]]
+        rotation = np.zeros(9)
+        mujoco.mju_quat2Mat(rotation, m.geom_quat[geom])
+        placed = vertices.astype(float) @ rotation.reshape(3, 3).T + m.geom_pos[geom]
+        triangles = placed[faces]  # (nf, 3, 3)
+        normal = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        positions.append(triangles.reshape(-1, 3))
+        normals.append(np.repeat(normal, 3, axis=0))
+    return (_y_up(np.concatenate(positions)).astype(np.float32),
+            _y_up(np.concatenate(normals)).astype(np.float32))
+
+
+class _Buffer:
+    """The .glb's one binary buffer and its views and accessors."""
+
+    def __init__(self, document: pygltflib.GLTF2):
+        self.document = document
+        self.data = bytearray()
+
+    def add(self, array: np.ndarray, kind: str, target: int | None = None,
+            bounds: bool = False) -> int:
+        array = np.ascontiguousarray(array, dtype=np.float32)
+        while len(self.data) % 4:
+            self.data.append(0)
+        view = pygltflib.BufferView(buffer=0, byteOffset=len(self.data),
+                                    byteLength=array.nbytes, target=target)
+        self.data.extend(array.tobytes())
+        self.document.bufferViews.append(view)
+        flat = array.reshape(len(array), -1)
+        accessor = pygltflib.Accessor(
+            bufferView=len(self.document.bufferViews) - 1, componentType=pygltflib.FLOAT,
+            count=len(array), type=kind,
+            min=flat.min(axis=0).tolist() if bounds else None,
+            max=flat.max(axis=0).tolist() if bounds else None)
+        self.document.accessors.append(accessor)
+        return len(self.document.accessors) - 1
+
+
+def flight_document(flights: list[replay.Flight], fps: float = 60.0,
+                    spacing_m: float = 0.0) -> pygltflib.GLTF2:
+    """The glTF document of one or more flights (the i-th shifted by i spacing_m
+    to the side), animated at fps samples per second."""
+    document = pygltflib.GLTF2(asset=pygltflib.Asset(version="2.0", generator="papilio"))
+    buffer = _Buffer(document)
+    colours = {model.BODY: (0.10, 0.09, 0.08, 1.0), "wing": (0.96, 0.83, 0.30, 1.0)}
+    for name, rgba in colours.items():
+        document.materials.append(pygltflib.Material(
+            name=name, doubleSided=True, pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
+                baseColorFactor=list(rgba), metallicFactor=0.0, roughnessFactor=0.8)))
+    scene = pygltflib.Scene(nodes=[])
+    animation = pygltflib.Animation(name="flight", channels=[], samplers=[])
+    duration = max(flight.duration_s for flight in flights)
+    times = np.arange(0.0, duration + 0.5 / fps, 1.0 / fps)
+    times = times[times <= duration + 1e-9]
+    time_accessor = buffer.add(times, "SCALAR", bounds=True)
+    for index, flight in enumerate(flights):
+        m = flight.butterfly.model
+        pos, quat = flight.poses(times)
+        pos = pos + np.array([0.0, -index * spacing_m, 0.0])
+        for body_name in _BODIES:
+            body = m.body(body_name).id
+            positions, normals = _body_mesh(m, body)
+            material = 0 if body_name == model.BODY else 1
+            document.meshes.append(pygltflib.Mesh(name=body_name, primitives=[
+                pygltflib.Primitive(attributes=pygltflib.Attributes(
+                    POSITION=buffer.add(positions, "VEC3", pygltflib.ARRAY_BUFFER, bounds=True),
+                    NORMAL=buffer.add(normals, "VEC3", pygltflib.ARRAY_BUFFER)),
+                    material=material)]))
+            rotation = _y_up_quat(quat[:, body])
+            # keep neighbouring samples on the same hemisphere, so interpolation is short
+            flip = np.cumprod(np.where(np.sum(rotation[1:] * rotation[:-1], axis=1) < 0,
+                                       -1.0, 1.0))
+            rotation[1:] *= flip[:, None]
+            document.nodes.append(pygltflib.Node(
+                name=f"{body_name}_{index}" if len(flights) > 1 else body_name,
+                mesh=len(document.meshes) - 1, translation=_y_up(pos[0, body]).tolist(),
+                rotation=rotation[0].tolist()))
+            node = len(document.nodes) - 1
+            scene.nodes.append(node)
+            for path, values, kind in (("translation", _y_up(pos[:, body]), "VEC3"),
+                                       ("rotation", rotation, "VEC4")):
+                animation.samplers.append(pygltflib.AnimationSampler(
+                    input=time_accessor, output=buffer.add(values, kind), interpolation="LINEAR"))
+                animation.channels.append(pygltflib.AnimationChannel(
+                    sampler=len(animation.samplers) - 1,
+                    target=pygltflib.AnimationChannelTarget(node=node, path=path)))
+    document.scenes.append(scene)
+    document.scene = 0
+    document.animations.append(animation)
+    document.buffers.append(pygltflib.Buffer(byteLength=len(buffer.data)))
+    document.set_binary_blob(bytes(buffer.data))
+    return document
+
+
+def export_glb(run_dirs: list[pathlib.Path], out: pathlib.Path, fps: float = 60.0,
+               spacing_m: float = 0.3) -> pathlib.Path:
+    """Write the flights of run_dirs as one animated .glb; the file appears whole or not at all."""
+    if not (np.isfinite(fps) and 1 <= fps <= 1000):
+        raise replay.ReplayError(f"--fps must be in [1, 1000], got {fps}")
+    flights = [replay.load(run_dir) for run_dir in run_dirs]
+    document = flight_document(flights, fps, spacing_m)
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    os.close(handle)
+    try:
+        document.save_binary(temporary)
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, out)
+    finally:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+    return out

@@ -1,0 +1,92 @@
+"""Recorded flights read back from run folders, for renderers and exporters.
+
+A run folder (from ``papilio fly`` or ``papilio optimize``) holds the config it
+ran and the sampled state vector of its flight; with them the butterfly's
+full pose (every body's position and orientation) can be recomputed at any
+sample by MuJoCo's kinematics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import zipfile
+
+import mujoco
+import numpy as np
+
+from papilio import config, experiments, model
+
+
+class ReplayError(ValueError):
+    """A run folder cannot be replayed; the message says which file and why."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Flight:
+    """One recorded flight and the model it flew (without aerodynamics: not needed)."""
+
+    run_dir: pathlib.Path
+    butterfly: model.ButterflyModel
+    time_s: np.ndarray
+    """(S,) sample times, s, up to the flight's last sample."""
+    qpos: np.ndarray
+    """(S, nq) state vectors at those times."""
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1])
+
+    def sample(self, time_s: float) -> np.ndarray:
+        """qpos at the sample nearest to time_s (clamped to the flight), (nq,)."""
+        index = int(np.clip(np.rint(time_s / (self.time_s[1] - self.time_s[0])), 0,
+                            len(self.time_s) - 1))
+        return self.qpos[index]
+
+    def poses(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World position (T, nbody, 3) and orientation (T, nbody, 4), w x y z, of
+        every body at the samples nearest to times_s."""
+        m = self.butterfly.model
+        data = mujoco.MjData(m)
+        pos = np.zeros((len(times_s), m.nbody, 3))
+        quat = np.zeros((len(times_s), m.nbody, 4))
+        for i, t in enumerate(times_s):
+            data.qpos[:] = self.sample(t)
+            mujoco.mj_kinematics(m, data)
+            pos[i], quat[i] = data.xpos, data.xquat
+        return pos, quat
+
+
+def load(run_dir: str | pathlib.Path) -> Flight:
+    """The flight of a run folder; raises ReplayError naming what is missing or broken."""
+    run_dir = pathlib.Path(run_dir)
+    config_path = run_dir / experiments.CONFIG
+    trajectory_path = run_dir / experiments.TRAJECTORY
+    if not run_dir.is_dir():
+        raise ReplayError(f"{run_dir} is not a folder: give a papilio fly or optimize run folder")
+    for path in (config_path, trajectory_path):
+        if not path.exists():
+            raise ReplayError(f"{path} is missing: {run_dir} is not a finished run folder")
+    try:
+        run_config = config.load(config_path)
+    except config.ConfigError as error:
+        raise ReplayError(str(error)) from None
+    try:
+        with np.load(trajectory_path) as arrays:
+            if "qpos" not in arrays.files or "time_s" not in arrays.files:
+                raise ReplayError(f"{trajectory_path} has no qpos/time_s arrays (an older or"
+                                  " foreign file): run the flight again")
+            time_s, qpos = arrays["time_s"], arrays["qpos"]
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
+        raise ReplayError(f"{trajectory_path} is truncated or corrupt ({error}):"
+                          " run the flight again") from None
+    butterfly = model.build(run_config.butterfly, run_config.aero, run_config.servo,
+                            timestep_s=run_config.flight.dt_s, with_plugin=False)
+    if qpos.ndim != 2 or qpos.shape[1] != butterfly.model.nq or len(time_s) != len(qpos):
+        raise ReplayError(f"{trajectory_path}: qpos has shape {qpos.shape}, the model needs"
+                          f" (samples, {butterfly.model.nq})")
+    valid = np.flatnonzero(np.isfinite(qpos).all(axis=1))
+    if len(valid) < 2:
+        raise ReplayError(f"{trajectory_path} has fewer than two valid samples")
+    last = valid[-1] + 1
+    return Flight(run_dir=run_dir, butterfly=butterfly, time_s=time_s[:last], qpos=qpos[:last])

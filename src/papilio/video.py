@@ -1,0 +1,148 @@
+"""A flight as an MP4 video, rendered offscreen by MuJoCo.
+
+The camera follows the butterflies (smoothly, so that the wingbeat does not
+shake it), the body's centre-of-mass track is drawn as a trail, and several
+flights can share the scene, each shifted to the side. Rendering needs an
+offscreen OpenGL: EGL (the default on a headless Linux, see papilio/__init__)
+or OSMesa (MUJOCO_GL=osmesa).
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import tempfile
+from typing import Callable
+
+import imageio.v2 as imageio
+import mujoco
+import numpy as np
+
+from papilio import model, replay
+
+
+class VideoError(ValueError):
+    """A video option is invalid or rendering is unavailable; the message says which."""
+
+
+def _check(name: str, value: float, low: float, high: float) -> None:
+    if not (np.isfinite(value) and low <= value <= high):
+        raise VideoError(f"{name} must be in [{low:g}, {high:g}], got {value}")
+
+
+def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640,
+               height: int = 480, fps: float = 30.0, slowmo: float = 1.0,
+               spacing_m: float = 0.3, trail: bool = True,
+               progress: Callable[[int, int], None] | None = None) -> dict:
+    """Render the flights of run_dirs into one MP4; the file appears whole or not at all.
+
+    Args:
+      width, height: frame size, pixels.
+      fps: frames per second of the video.
+      slowmo: how many times slower than real time (1: real time).
+      spacing_m: sideways shift between the flights, m.
+      trail: draw each body's centre-of-mass track.
+
+    Returns:
+      {"frames", "duration_s" (of the flight), "video_s", "render_s" (wall)}.
+    """
+    _check("--width", width, 16, 3840)
+    _check("--height", height, 16, 2160)
+    _check("--fps", fps, 1, 240)
+    _check("--slowmo", slowmo, 0.01, 1000)
+    flights = [replay.load(run_dir) for run_dir in run_dirs]
+    m = flights[0].butterfly.model
+    m.vis.quality.shadowsize = 0  # shadows cost half the frame rate on a CPU renderer
+    m.vis.global_.offwidth, m.vis.global_.offheight = max(width, 640), max(height, 480)
+    try:
+        renderer = mujoco.Renderer(m, height, width, max_geom=20000)
+    except Exception as error:  # the GL back ends raise several types
+        raise VideoError(
+            f"offscreen rendering is unavailable ({error}): install EGL (Debian: libegl1"
+            " libgl1-mesa-dri) or OSMesa (libosmesa6, with MUJOCO_GL=osmesa)") from None
+    datas = [mujoco.MjData(flight.butterfly.model) for flight in flights]
+    option = mujoco.MjvOption()
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    camera.azimuth, camera.elevation = 120.0, -20.0
+    camera.distance = 0.35 + spacing_m * (len(flights) - 1)
+    duration = max(flight.duration_s for flight in flights)
+    nframe = max(1, int(round(duration * slowmo * fps)) + 1)
+    body = m.body(model.BODY).id
+    tracks = [_com_track(flight, i * spacing_m) for i, flight in enumerate(flights)]
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".mp4", dir=out.parent)
+    os.close(handle)
+    import time as clock
+    start = clock.perf_counter()
+    try:
+        with imageio.get_writer(temporary, fps=fps, codec="libx264", quality=8,
+                                macro_block_size=8, ffmpeg_log_level="error") as writer:
+            lookat = None
+            for frame in range(nframe):
+                time_s = frame / (fps * slowmo)
+                centres = []
+                for i, (flight, data) in enumerate(zip(flights, datas)):
+                    data.qpos[:] = flight.sample(time_s)
+                    data.qpos[1] -= i * spacing_m
+                    mujoco.mj_kinematics(flight.butterfly.model, data)
+                    centres.append(data.xipos[body].copy())
+                target = np.mean(centres, axis=0)
+                lookat = target if lookat is None else lookat + 0.15 * (target - lookat)
+                camera.lookat[:] = lookat
+                renderer.update_scene(datas[0], camera=camera, scene_option=option)
+                for flight, data in zip(flights[1:], datas[1:]):
+                    mujoco.mjv_addGeoms(flight.butterfly.model, data, option,
+                                        mujoco.MjvPerturb(), mujoco.mjtCatBit.mjCAT_DYNAMIC,
+                                        renderer.scene)
+                if trail:
+                    for flight, track in zip(flights, tracks):
+                        _draw_trail(renderer.scene, track, time_s, flight)
+                writer.append_data(renderer.render())
+                if progress:
+                    progress(frame + 1, nframe)
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, out)
+    finally:
+        renderer.close()
+        if os.path.exists(temporary):
+            os.remove(temporary)
+    return {"frames": nframe, "duration_s": duration, "video_s": nframe / fps,
+            "render_s": clock.perf_counter() - start}
+
+
+def _com_track(flight: replay.Flight, shift_m: float) -> np.ndarray:
+    """World centre of mass of the body at every sample, (S, 3), shifted sideways."""
+    m = flight.butterfly.model
+    data = mujoco.MjData(m)
+    body = m.body(model.BODY).id
+    track = np.zeros((len(flight.qpos), 3))
+    for i, qpos in enumerate(flight.qpos):
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(m, data)
+        track[i] = data.xipos[body]
+    track[:, 1] -= shift_m
+    return track
+
+
+_TRAIL_SEGMENTS = 400
+_TRAIL_RGBA = np.array([0.85, 0.25, 0.15, 0.9], dtype=np.float32)
+
+
+def _draw_trail(scene: mujoco.MjvScene, track: np.ndarray, time_s: float,
+                flight: replay.Flight) -> None:
+    """Line segments along the track up to time_s, at most _TRAIL_SEGMENTS of them."""
+    dt = flight.time_s[1] - flight.time_s[0]
+    last = int(min(len(track) - 1, round(time_s / dt)))
+    if last < 1:
+        return
+    points = track[np.unique(np.linspace(0, last, _TRAIL_SEGMENTS + 1).astype(int))]
+    for a, b in zip(points[:-1], points[1:]):
+        if scene.ngeom >= scene.maxgeom:
+            return
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3),
+                            np.zeros(9), _TRAIL_RGBA)
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, 2.0, a, b)
+        scene.ngeom += 1

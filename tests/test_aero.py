@@ -182,3 +182,20 @@ def test_aero_params_validate():
         aero.AeroParams(cd=-1).validate()
     with pytest.raises(aero.AeroError, match="aero.rho_kg_m3"):
         aero.AeroParams(rho_kg_m3=float("nan")).validate()
+
+
+def test_body_sums_of_the_panel_forces(butterfly):
+    model = butterfly.model
+    data = mujoco.MjData(model)
+    data.qvel[:] = np.random.default_rng(1).normal(scale=[1, 1, 1, 5, 5, 5, 50, 5, 50, 5])
+    panels = aero.panel_forces(model, data)
+    force = panels.body_force(model.nbody)
+    torque = panels.body_torque(data)
+    np.testing.assert_allclose(force.sum(axis=0), data.qfrc_passive[:3], rtol=1e-10)
+    # per body: the force and torque about its centre of mass, from the panels one by one
+    for body in (1, 2, 3):
+        rows = panels.body == body
+        np.testing.assert_allclose(force[body], panels.force[rows].sum(axis=0), rtol=1e-12)
+        arm = panels.centroid[rows] - data.xipos[body]
+        np.testing.assert_allclose(torque[body], np.cross(arm, panels.force[rows]).sum(axis=0),
+                                   rtol=1e-12)

@@ -104,7 +104,8 @@ def test_wings_hinge_about_the_long_axis_with_the_papers_signs(butterfly):
 @pytest.mark.parametrize("field, value, message", [
     ("body_mass_kg", -1.0, "butterfly.body_mass_kg"),
     ("wing_rings", 0, "butterfly.wing_rings"),
-    ("flap_range_rad", (1.0, 0.5), "butterfly.flap_range_rad"),
+    ("flap_range_rad", (1.0, 0.5), "butterfly.flap_range_deg"),
+    ("hinge_pos_m", (float("nan"), 0.0, 0.0), "butterfly.hinge_pos_m"),
 ])
 def test_bad_morphology_names_the_field(field, value, message):
     import dataclasses

@@ -166,7 +166,7 @@ def test_bad_settings_are_refused_before_anything_is_written(tmp_path, capsys):
     assert "unknown optimizer 'annealing'" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
     assert optimize(tmp_path, "--config", str(small_config(tmp_path)), "--particles", "1") == 2
-    assert "optimize.particles" in capsys.readouterr().err
+    assert "search.particles" in capsys.readouterr().err
 
 
 def test_weights_of_the_wrong_length_are_refused(tmp_path, capsys):
@@ -176,3 +176,12 @@ def test_weights_of_the_wrong_length_are_refused(tmp_path, capsys):
     assert cli.main(["fly", "--weights", str(folder), "--out", str(tmp_path / "f")]) == 2
     assert "needs 25" in capsys.readouterr().err
     assert not (tmp_path / "f").exists()
+
+
+def test_run_stopped_before_its_first_generation_starts_again(tmp_path):
+    run_config = config.load(small_config(tmp_path, iterations=2))
+    assert optimization.optimize(run_config, tmp_path / "run", stop_after=0,
+                                 executor=evaluation.LocalExecutor(1)) is None
+    assert not (tmp_path / "run" / "checkpoint.json").exists()
+    assert cli.main(["optimize", "--resume", str(tmp_path / "run"), "--quiet"]) == 0
+    assert len(lines(tmp_path / "run" / "generations.jsonl")) == 2

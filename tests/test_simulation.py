@@ -14,7 +14,7 @@ SHORT = simulation.FlightParams(duration_s=0.3)
 def test_wings_track_the_flapping_curve_well_under_a_degree(butterfly, curve):
     record = simulation.Flights(butterfly, curve, SHORT, nthread=1).run(1)
     error = np.degrees(record.flap_rad[0, :, :] - record.flap_target_rad[:, None])
-    assert np.abs(error).max() < 0.1
+    assert np.abs(error).max() < 0.05
     assert np.abs(np.degrees(record.feather_rad[0])).max() < 0.1  # held at 0
 
 
@@ -123,3 +123,16 @@ def test_fast_centre_of_mass_matches_the_full_rotation(butterfly, curve):
         com = flights._com(qpos)
         np.testing.assert_allclose(com_x, com[..., 0], atol=1e-14)
         np.testing.assert_allclose(com_z, com[..., 2], atol=1e-14)
+
+
+def test_flight_shorter_than_a_sample_is_refused():
+    with pytest.raises(simulation.SimulationError, match="record_dt_s"):
+        dataclasses.replace(SHORT, duration_s=0.0005).validate()
+
+
+def test_first_sample_holds_the_starting_aerodynamic_force(butterfly, curve):
+    params = dataclasses.replace(SHORT, duration_s=0.01)
+    record = simulation.Flights(butterfly, curve, params, nthread=1).run(1)
+    # the wings start at the top of the stroke, moving at the curve's rate there
+    assert np.isfinite(record.aero_force_n[0]).all()
+    assert np.abs(record.aero_force_n[0, 1:]).max() > 0

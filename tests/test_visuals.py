@@ -5,7 +5,6 @@ import pathlib
 import subprocess
 
 import imageio.v2 as imageio
-import numpy as np
 import pytest
 from pygltflib import GLTF2
 

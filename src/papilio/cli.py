@@ -15,7 +15,7 @@ from papilio import (aero, config, evaluation, experiments, flapping, gltf, mode
 _ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
            flapping.FlappingError, aero.AeroError, model.ModelError, simulation.SimulationError,
            optimization.OptimizationError, optimizers.OptimizerError, evaluation.ExecutorError,
-           replay.ReplayError, video.VideoError)
+           replay.ReplayError, video.VideoError, OSError)
 
 
 def _positive(text: str) -> float:
@@ -25,6 +25,16 @@ def _positive(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be a number > 0, got {text}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError("must be an integer >= 0")
     return value
 
 
@@ -245,9 +255,9 @@ def parser() -> argparse.ArgumentParser:
                      help="pso (the paper's, default) or cmaes")
     opt.add_argument("--fitness", choices=("literal", "corrected"),
                      help="eq. 5 as printed (default) or with (1 - |y|) x")
-    opt.add_argument("--seed", type=_threads, help="random seed (default 0)")
-    opt.add_argument("--particles", type=_threads, help="swarm size (default 20)")
-    opt.add_argument("--iterations", type=_threads, help="generations (default 100)")
+    opt.add_argument("--seed", type=_count, help="random seed (default 0)")
+    opt.add_argument("--particles", type=_count, help="swarm size (default 20)")
+    opt.add_argument("--iterations", type=_count, help="generations (default 100)")
     opt.add_argument("--executor", choices=evaluation.EXECUTORS, default="local",
                      help="local (one Batch over this machine's cores) or ray")
     opt.add_argument("--address", help="Ray cluster address, with --executor ray")

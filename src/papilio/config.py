@@ -214,7 +214,7 @@ def to_dict(config: RunConfig) -> dict[str, Any]:
     return table
 
 
-def load(path: str | pathlib.Path, base: RunConfig | None = None) -> RunConfig:
+def load(path: str | pathlib.Path) -> RunConfig:
     """Read a TOML config file (see from_dict)."""
     path = pathlib.Path(path)
     try:
@@ -223,7 +223,7 @@ def load(path: str | pathlib.Path, base: RunConfig | None = None) -> RunConfig:
         raise ConfigError(f"cannot read config {path}: {error.strerror}") from None
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"config {path} is not valid TOML: {error}") from None
-    return from_dict(table, base)
+    return from_dict(table)
 
 
 def dumps(config: RunConfig) -> str:

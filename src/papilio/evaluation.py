@@ -29,7 +29,6 @@ class Evaluation:
     """H of eq. 5 on the paper's scale; -inf for numerical failures."""
     steps: np.ndarray
     final_x_m: np.ndarray
-    final_z_m: np.ndarray
     terminated: list[str]
 
     @staticmethod
@@ -38,7 +37,6 @@ class Evaluation:
             fitness=np.concatenate([p.fitness for p in parts]),
             steps=np.concatenate([p.steps for p in parts]),
             final_x_m=np.concatenate([p.final_x_m for p in parts]),
-            final_z_m=np.concatenate([p.final_z_m for p in parts]),
             terminated=[t for p in parts for t in p.terminated])
 
 
@@ -52,15 +50,15 @@ def flights_for(config_toml: str, nthread: int) -> simulation.Flights:
     return simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread)
 
 
-def fly_weights(config_toml: str, weights: np.ndarray, variant: str, nthread: int,
-                progress=None) -> tuple[simulation.FlightRecord, np.ndarray]:
+def fly_weights(config_toml: str, weights: np.ndarray, variant: str,
+                nthread: int) -> tuple[simulation.FlightRecord, np.ndarray]:
     """Fly one flight per weight vector (rows of weights); return the record and H."""
     flights = flights_for(config_toml, nthread)
     controller = controllers.NeuralFeathering(
         weights, flights.butterfly.butterfly.feather_range_rad)
     score = fitness.Eq5(variant, flights.params.dt_s,
                         altitude_limit_m=flights.params.altitude_limit_m)
-    record = flights.run(len(weights), controller, progress=progress, score=score)
+    record = flights.run(len(weights), controller, score=score)
     return record, fitness.flight_fitness(record)
 
 
@@ -70,7 +68,6 @@ def evaluate_chunk(config_toml: str, weights: np.ndarray, variant: str,
     record, h = fly_weights(config_toml, weights, variant, nthread)
     return Evaluation(fitness=h, steps=record.steps.copy(),
                       final_x_m=record.final_com_m[:, 0].copy(),
-                      final_z_m=record.final_com_m[:, 2].copy(),
                       terminated=list(record.terminated))
 
 

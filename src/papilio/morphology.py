@@ -61,12 +61,15 @@ class ButterflyParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise MorphologyError(f"butterfly.{name} must be a number > 0, got {value!r}")
-        for name, limit in (("flap_range_rad", math.pi), ("feather_range_rad", math.pi / 2)):
-            lo, hi = getattr(self, name)
+        for name, limit in (("flap_range", 180), ("feather_range", 90)):
+            lo, hi = np.degrees(getattr(self, f"{name}_rad"))
             if not -limit <= lo < hi <= limit:
                 raise MorphologyError(
-                    f"butterfly.{name} must satisfy -{limit:.4g} <= low < high <= {limit:.4g}"
-                    f" rad, got ({lo}, {hi})")
+                    f"butterfly.{name}_deg must satisfy -{limit} <= low < high <= {limit} deg,"
+                    f" got [{lo:.6g}, {hi:.6g}]")
+        if len(self.hinge_pos_m) != 3 or not all(map(math.isfinite, self.hinge_pos_m)):
+            raise MorphologyError(f"butterfly.hinge_pos_m must be 3 finite numbers, got"
+                                  f" {self.hinge_pos_m!r}")
         if self.wing_rings < 1:
             raise MorphologyError(f"butterfly.wing_rings must be >= 1, got {self.wing_rings}")
         if self.body_segments < 3:

@@ -62,6 +62,14 @@ def _read_log(path: pathlib.Path, generations: int) -> list[dict]:
     return records
 
 
+def _never_checkpointed(out: pathlib.Path) -> bool:
+    """True for a run folder that a stop left before its first generation ended:
+    only its config and an empty log, which a new start may replace."""
+    names = {p.name for p in out.iterdir()} if out.is_dir() else set()
+    return (names <= {experiments.CONFIG, LOG} and experiments.CONFIG in names
+            and (not (out / LOG).exists() or (out / LOG).stat().st_size == 0))
+
+
 def _load_checkpoint(out: pathlib.Path, config_toml: str) -> dict:
     path = out / CHECKPOINT
     if not path.exists():
@@ -104,13 +112,21 @@ def optimize(run_config: config.RunConfig, out: pathlib.Path, resume: bool = Fal
     config_toml = config.dumps(run_config)
     search, settings = run_config.search, run_config.optimize
     start = time.perf_counter()
+    if resume and not (out / CHECKPOINT).exists() and _never_checkpointed(out):
+        resume = False  # stopped before its first generation: nothing to continue
     if resume:
         checkpoint = _load_checkpoint(out, config_toml)
-        optimizer = optimizers.restore(checkpoint["optimizer"])
+        try:
+            optimizer = optimizers.restore(checkpoint["optimizer"])
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise OptimizationError(f"{out / CHECKPOINT} is corrupt: its optimizer state"
+                                    " cannot be restored") from None
         history = _read_log(out / LOG, optimizer.generation)
         wall_before = float(checkpoint.get("wall_s", 0.0))
     else:
-        if out.exists() and any(out.iterdir()):
+        if out.exists() and not out.is_dir():
+            raise OptimizationError(f"output path {out} exists and is not a folder")
+        if out.exists() and any(out.iterdir()) and not _never_checkpointed(out):
             raise OptimizationError(f"output folder {out} already exists: choose another --out,"
                                     " or continue it with --resume")
         run_config.validate()
@@ -205,6 +221,9 @@ def load_weights(run_dir: pathlib.Path) -> np.ndarray:
                                 " `papilio optimize` run folder") from None
     except (json.JSONDecodeError, KeyError, TypeError, ValueError):
         raise OptimizationError(f"{path} is corrupt") from None
+    if weights.shape == (controllers.NeuralFeathering.NWEIGHT,) and not np.all(
+            np.isfinite(weights)):
+        raise OptimizationError(f"{path} holds non-finite weights")
     if weights.shape != (controllers.NeuralFeathering.NWEIGHT,):
         raise OptimizationError(
             f"{path} holds {weights.size} weights; the 4-4-1 network needs"

@@ -46,19 +46,19 @@ class SearchParams:
 
     def validate(self) -> None:
         if not (isinstance(self.particles, int) and self.particles >= 2):
-            raise OptimizerError(f"optimize.particles must be an integer >= 2, got"
+            raise OptimizerError(f"search.particles must be an integer >= 2, got"
                                  f" {self.particles!r}")
         if not (isinstance(self.iterations, int) and self.iterations >= 1):
-            raise OptimizerError(f"optimize.iterations must be an integer >= 1, got"
+            raise OptimizerError(f"search.iterations must be an integer >= 1, got"
                                  f" {self.iterations!r}")
         for name in ("inertia_start", "inertia_end", "cognitive", "social"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
-                raise OptimizerError(f"optimize.{name} must be a number >= 0, got {value!r}")
+                raise OptimizerError(f"search.{name} must be a number >= 0, got {value!r}")
         for name in ("init_range", "velocity_clamp", "sigma0"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise OptimizerError(f"optimize.{name} must be a number > 0, got {value!r}")
+                raise OptimizerError(f"search.{name} must be a number > 0, got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -218,7 +218,7 @@ class CMAES:
         self.params = params
         random = np.random.RandomState(seed % 2**32)
         self.es = cma.CMAEvolutionStrategy(np.zeros(dim), params.sigma0, {
-            "popsize": params.particles, "seed": seed % 2**32 + 1, "verbose": -9,
+            "popsize": params.particles, "verbose": -9,
             "maxiter": params.iterations, "randn": random.randn})
         self._asked: np.ndarray | None = None
         self.best_position = np.zeros(dim)

@@ -45,7 +45,11 @@ def staged(out: pathlib.Path, overwrite: bool = False) -> Iterator[pathlib.Path]
         if out.exists():
             old = pathlib.Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
             out.rename(old / out.name)
-            stage.rename(out)
+            try:
+                stage.rename(out)
+            except OSError:
+                (old / out.name).rename(out)  # put the old run back
+                raise
             shutil.rmtree(old)
         else:
             stage.rename(out)

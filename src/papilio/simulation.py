@@ -82,8 +82,11 @@ class FlightParams:
             raise SimulationError(f"flight.dt_s must be in (0, 0.01] s, got {self.dt_s}")
         self.steps(self.control_dt_s, "control_dt_s")
         self.steps(self.record_dt_s, "record_dt_s")
+        if self.duration_s < self.record_dt_s:
+            raise SimulationError(f"flight.duration_s must be at least flight.record_dt_s"
+                                  f" ({self.record_dt_s} s), got {self.duration_s}")
         if abs(self.initial_pitch_rad) >= math.pi / 2:
-            raise SimulationError("flight.initial_pitch must be within (-90, 90) deg")
+            raise SimulationError("flight.initial_pitch_deg must be within (-90, 90) deg")
         if len(self.initial_velocity_m_s) != 3:
             raise SimulationError("flight.initial_velocity_m_s must be 3 numbers")
 
@@ -120,7 +123,8 @@ class FlightRecord:
     feather_target_rad: np.ndarray
     """(n, S) the controller's feathering command, rad."""
     aero_force_n: np.ndarray
-    """(n, S, 3) total aerodynamic force on the butterfly, world frame, N."""
+    """(n, S, 3) total aerodynamic force on the butterfly, world frame, N: that of
+    the step ending at the sample, computed at the state it started from."""
     final_com_m: np.ndarray
     """(n, 3) body centre of mass at the flight's last step, relative to its start, m."""
     final_pitch_rad: np.ndarray
@@ -134,10 +138,6 @@ class FlightRecord:
     failure: list[str]
     """For numerical failures, what failed; '' otherwise."""
     dt_s: float
-
-    @property
-    def nflight(self) -> int:
-        return len(self.steps)
 
     @property
     def sim_time_s(self) -> np.ndarray:
@@ -302,7 +302,9 @@ class Flights:
         sim.forward()
 
         raw = _Raw(n, nstep // self.record_steps + 1, model.nq, model.nv)
-        raw.store(np.arange(n), 0, self._qpos0, self._qvel0, np.zeros(3), 0.0)
+        raw.store(np.arange(n), 0, self._qpos0, self._qvel0,
+                  sim.bind("qfrc_passive")[:, 0:3], 0.0)
+        raw.final_qpos[:] = self._qpos0
         com0 = self._com(self._qpos0)
         active = np.arange(n)
         feather = np.zeros(n)
@@ -415,7 +417,8 @@ class Flights:
                        else f"body speed above {p.divergence_speed_m_s} m/s")
             if len(first_high) and first_high[0] < stop:
                 stop, reason, why = int(first_high[0]) + 1, ALTITUDE, ""
-            keep = sample_at[sample_at < stop]
+            # samples are states that lived: not the one that left the band
+            keep = sample_at[sample_at < (stop - 1 if reason == ALTITUDE else stop)]
             if stop > 0 and finite[i, stop - 1]:
                 raw.final_qpos[flight] = qpos[i, stop - 1]
             if len(keep):

@@ -49,13 +49,13 @@ def bounds(butterfly: morphology.ButterflyParams, aero_params: aero.AeroParams,
 
     vertices, faces = morphology.wing_mesh(butterfly)
     area = morphology.triangle_areas(vertices, faces)
-    radius = np.linalg.norm(vertices[faces].mean(axis=1), axis=1)
+    radius = np.abs(vertices[faces].mean(axis=1)[:, 1])  # from the flapping axis (x)
     sigma = butterfly.wing_mass_kg / area.sum()
     result.append(Bound("wing, rotation about the flapping hinge",
                         f"{math.degrees(flap_rate):.0f} deg/s (curve's peak)",
                         4 * sigma * np.sum(area * radius**2)
                         / (rho * cd * flap_rate * np.sum(area * radius**3))))
-    tip_speed = flap_rate * butterfly.wing_length_m
+    tip_speed = flap_rate * np.abs(vertices[:, 1]).max()
     result.append(Bound("wing, translation along its normal", f"{tip_speed:.2f} m/s (tip)",
                         4 * sigma / (rho * cd * tip_speed)))
 

@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test bench install clean
+.PHONY: demo test bench install clean viewer
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -23,13 +23,18 @@ demo: install
 	$(BIN)/papilio stability
 	@echo "experiment 1 is in runs/demo (summary.json, trajectory.npz, *.png, flight.mp4, flight.glb);"
 	@echo "open the model with: $(BIN)/python -m mujoco.viewer --mjcf runs/demo/butterfly.xml"
+	@echo "watch it in a browser: $(BIN)/papilio view runs/demo --open"
 
-# the Khronos glTF validator the tests run (npm, pinned by the lockfile)
-tools/node_modules: tools/package.json tools/package-lock.json
-	cd tools && npm ci --no-audit --no-fund
-	touch tools/node_modules
+# the web viewer's sources and the Node tools the tests run (npm, pinned by the lockfile)
+web/node_modules: web/package.json web/package-lock.json
+	cd web && npm ci --no-audit --no-fund
+	touch web/node_modules
 
-test: install tools/node_modules
+# rebuild the viewer bundle that the Python package ships (src/papilio/viewer_page)
+viewer: web/node_modules
+	cd web && node build.mjs
+
+test: install web/node_modules
 	$(BIN)/python -m pytest -q
 
 bench: install

@@ -10,7 +10,7 @@ from pygltflib import GLTF2
 
 from papilio import cli
 
-TOOLS = pathlib.Path(__file__).resolve().parents[1] / "tools"
+TOOLS = pathlib.Path(__file__).resolve().parents[1] / "web"
 
 
 @pytest.fixture(scope="module")
@@ -99,3 +99,36 @@ def test_bad_render_options_are_refused(run_dir, tmp_path, capsys):
                      "--width", "5"]) == 2
     assert "--width must be in" in capsys.readouterr().err
     assert not (tmp_path / "v.mp4").exists()
+
+
+def test_viewer_plays_the_flight_in_headless_chromium(run_dir, tmp_path):
+    from papilio import viewer
+    server, _ = viewer.serve_in_thread([run_dir, run_dir], port=0)
+    try:
+        shot = tmp_path / "viewer.png"
+        result = subprocess.run(["node", str(TOOLS / "check_viewer.mjs"),
+                                 viewer.address(server), str(shot)],
+                                capture_output=True, text=True, timeout=180)
+        assert result.returncode == 0, result.stderr
+        report = json.loads(result.stdout.strip().splitlines()[-1])
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert report["errors"] == [] and report["viewerErrors"] == []
+    assert report["foreign"] == []  # everything from the local server: works offline
+    assert report["duration"] == pytest.approx(0.4, abs=0.02)
+    assert report["second"] != report["first"]  # the animation advances
+    assert report["stillPaused"] == report["paused"]  # and the pause button stops it
+    assert report["plots"] == 6  # three plots of each of the two runs beside the scene
+    image = imageio.imread(shot).astype(float)
+    assert image.shape[0] == 700 and image[..., :3].std() > 20  # not a blank page
+
+
+def test_viewer_refuses_a_port_in_use(run_dir, capsys):
+    import socket
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert cli.main(["view", str(run_dir), "--port", str(port)]) == 2
+    assert f"port {port}" in capsys.readouterr().err

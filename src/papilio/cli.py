@@ -10,12 +10,13 @@ import sys
 import tempfile
 
 from papilio import (aero, config, evaluation, experiments, flapping, gltf, model, morphology,
-                     optimization, optimizers, replay, runs, simulation, stability, video)
+                     optimization, optimizers, replay, runs, simulation, stability, video,
+                     viewer)
 
 _ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
            flapping.FlappingError, aero.AeroError, model.ModelError, simulation.SimulationError,
            optimization.OptimizationError, optimizers.OptimizerError, evaluation.ExecutorError,
-           replay.ReplayError, video.VideoError, OSError)
+           replay.ReplayError, video.VideoError, viewer.ViewerError, OSError)
 
 
 def _positive(text: str) -> float:
@@ -195,6 +196,23 @@ def _export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _view(args: argparse.Namespace) -> int:
+    server = viewer.serve(args.run_dirs, port=args.port)
+    url = viewer.address(server)
+    print(f"papilio viewer of {len(args.run_dirs)} flight(s) at {url} (Ctrl-C to stop)",
+          flush=True)
+    if args.open:
+        import webbrowser
+        webbrowser.open(url)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.server_close()
+    return 0
+
+
 def _model(args: argparse.Namespace) -> int:
     run_config = _run_config(args)
     butterfly, _ = experiments.build(run_config)
@@ -288,6 +306,13 @@ def parser() -> argparse.ArgumentParser:
     export.add_argument("--fps", type=_positive, default=60.0,
                         help="animation samples per second (default 60)")
     export.set_defaults(run=_export)
+
+    view = commands.add_parser("view", help="play flights in a local web page")
+    view.add_argument("run_dirs", type=pathlib.Path, nargs="+", metavar="RUN_DIR")
+    view.add_argument("--port", type=_count, default=8000,
+                      help="port on 127.0.0.1 (default 8000; 0: any free one)")
+    view.add_argument("--open", action="store_true", help="open the page in a browser")
+    view.set_defaults(run=_view)
 
     mjcf = commands.add_parser("model", help="write the butterfly as MJCF")
     _add_config_options(mjcf)

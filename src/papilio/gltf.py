@@ -22,7 +22,7 @@ from papilio import model, replay
 _BODIES = (model.BODY, *model.WINGS)
 
 
-def _y_up(vectors: np.ndarray) -> np.ndarray:
+def y_up(vectors: np.ndarray) -> np.ndarray:
     """MuJoCo's z-up vectors (..., 3) in glTF's y-up frame."""
     return np.stack([vectors[..., 0], vectors[..., 2], -vectors[..., 1]], axis=-1)
 
@@ -53,8 +53,8 @@ def _body_mesh(m: mujoco.MjModel, body: int) -> tuple[np.ndarray, np.ndarray]:
         normal /= np.linalg.norm(normal, axis=1, keepdims=True)
         positions.append(triangles.reshape(-1, 3))
         normals.append(np.repeat(normal, 3, axis=0))
-    return (_y_up(np.concatenate(positions)).astype(np.float32),
-            _y_up(np.concatenate(normals)).astype(np.float32))
+    return (y_up(np.concatenate(positions)).astype(np.float32),
+            y_up(np.concatenate(normals)).astype(np.float32))
 
 
 class _Buffer:
@@ -120,11 +120,11 @@ def flight_document(flights: list[replay.Flight], fps: float = 60.0,
             rotation[1:] *= flip[:, None]
             document.nodes.append(pygltflib.Node(
                 name=f"{body_name}_{index}" if len(flights) > 1 else body_name,
-                mesh=len(document.meshes) - 1, translation=_y_up(pos[0, body]).tolist(),
+                mesh=len(document.meshes) - 1, translation=y_up(pos[0, body]).tolist(),
                 rotation=rotation[0].tolist()))
             node = len(document.nodes) - 1
             scene.nodes.append(node)
-            for path, values, kind in (("translation", _y_up(pos[:, body]), "VEC3"),
+            for path, values, kind in (("translation", y_up(pos[:, body]), "VEC3"),
                                        ("rotation", rotation, "VEC4")):
                 animation.samplers.append(pygltflib.AnimationSampler(
                     input=time_accessor, output=buffer.add(values, kind), interpolation="LINEAR"))

@@ -56,6 +56,18 @@ class Flight:
             pos[i], quat[i] = data.xpos, data.xquat
         return pos, quat
 
+    def com_track(self, times_s: np.ndarray) -> np.ndarray:
+        """World centre of mass of the body at the samples nearest to times_s, (T, 3)."""
+        m = self.butterfly.model
+        data = mujoco.MjData(m)
+        body = m.body(model.BODY).id
+        track = np.zeros((len(times_s), 3))
+        for i, t in enumerate(times_s):
+            data.qpos[:] = self.sample(t)
+            mujoco.mj_kinematics(m, data)
+            track[i] = data.xipos[body]
+        return track
+
 
 def load(run_dir: str | pathlib.Path) -> Flight:
     """The flight of a run folder; raises ReplayError naming what is missing or broken."""

@@ -69,7 +69,8 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
     duration = max(flight.duration_s for flight in flights)
     nframe = max(1, int(round(duration * slowmo * fps)) + 1)
     body = m.body(model.BODY).id
-    tracks = [_com_track(flight, i * spacing_m) for i, flight in enumerate(flights)]
+    tracks = [flight.com_track(flight.time_s) - np.array([0.0, i * spacing_m, 0.0])
+              for i, flight in enumerate(flights)]
     out = pathlib.Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".mp4", dir=out.parent)
@@ -110,20 +111,6 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
             os.remove(temporary)
     return {"frames": nframe, "duration_s": duration, "video_s": nframe / fps,
             "render_s": clock.perf_counter() - start}
-
-
-def _com_track(flight: replay.Flight, shift_m: float) -> np.ndarray:
-    """World centre of mass of the body at every sample, (S, 3), shifted sideways."""
-    m = flight.butterfly.model
-    data = mujoco.MjData(m)
-    body = m.body(model.BODY).id
-    track = np.zeros((len(flight.qpos), 3))
-    for i, qpos in enumerate(flight.qpos):
-        data.qpos[:] = qpos
-        mujoco.mj_kinematics(m, data)
-        track[i] = data.xipos[body]
-    track[:, 1] -= shift_m
-    return track
 
 
 _TRAIL_SEGMENTS = 400

@@ -1,0 +1,113 @@
+"""`papilio view`: a local web page that plays flights in the browser, offline.
+
+The page (``viewer_page/``: index.html and the three.js bundle built from
+``web/src/viewer.js``) is served with the flights' animated glTF, each run's
+summary and plots, and the centre-of-mass tracks, all from memory or the run
+folders; nothing is fetched from the internet.
+"""
+
+from __future__ import annotations
+
+import errno
+import http.server
+import json
+import pathlib
+import threading
+
+import numpy as np
+
+from papilio import gltf, replay
+
+PAGE_DIR = pathlib.Path(__file__).with_name("viewer_page")
+_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
+          ".png": "image/png", ".glb": "model/gltf-binary", ".json": "application/json",
+          ".txt": "text/plain; charset=utf-8"}
+_PLOTS = ("track.png", "pitch.png", "flapping.png", "fitness.png", "feathering.png")
+
+
+class ViewerError(ValueError):
+    """The viewer cannot start; the message says why and what to do."""
+
+
+def site(run_dirs: list[pathlib.Path], spacing_m: float = 0.3) -> dict[str, bytes]:
+    """Every file the page needs, by URL path."""
+    flights = [replay.load(run_dir) for run_dir in run_dirs]
+    document = gltf.flight_document(flights, 60.0, spacing_m)
+    files = {"/flight.glb": b"".join(document.save_to_bytes())}
+    runs = []
+    for index, (run_dir, flight) in enumerate(zip(run_dirs, flights)):
+        summary_path = pathlib.Path(run_dir) / "summary.json"
+        summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+        plots = []
+        for name in _PLOTS:
+            path = pathlib.Path(run_dir) / name
+            if path.exists():
+                url = f"/runs/{index}/{name}"
+                files[url] = path.read_bytes()
+                plots.append(url.lstrip("/"))
+        runs.append({"name": pathlib.Path(run_dir).resolve().name, "summary": summary,
+                     "plots": plots, "track": _track(flight, index * spacing_m)})
+    files["/api/runs"] = json.dumps(runs).encode()
+    for path in PAGE_DIR.iterdir():
+        files["/" + path.name] = path.read_bytes()
+    files["/"] = files["/index.html"]
+    return files
+
+
+def _track(flight: replay.Flight, shift_m: float, points: int = 1500) -> list[list[float]]:
+    """The body's centre-of-mass track in glTF's y-up frame, at most `points` points."""
+    times = np.linspace(0.0, flight.duration_s, min(points, len(flight.time_s)))
+    com = flight.com_track(times) - np.array([0.0, shift_m, 0.0])
+    return np.round(gltf.y_up(com), 5).tolist()
+
+
+class _Handler(http.server.BaseHTTPRequestHandler):
+    def do_GET(self) -> None:  # noqa: N802 (the standard library's name)
+        path = self.path.split("?", 1)[0]
+        body = self.server.files.get(path)  # type: ignore[attr-defined]
+        if body is None:
+            self.send_error(404, "not found")
+            return
+        suffix = pathlib.PurePath(path).suffix or (".json" if path.startswith("/api/")
+                                                   else ".html")
+        self.send_response(200)
+        self.send_header("Content-Type", _TYPES.get(suffix, "application/octet-stream"))
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, format: str, *args) -> None:
+        pass  # quiet: the command prints its URL once
+
+
+def serve(run_dirs: list[pathlib.Path], port: int = 8000, host: str = "127.0.0.1",
+          spacing_m: float = 0.3) -> http.server.ThreadingHTTPServer:
+    """A started (not yet serving) HTTP server of the viewer for run_dirs; port 0
+    picks a free one. Call serve_forever() on it, or run it in a thread."""
+    files = site(run_dirs, spacing_m)
+    try:
+        server = http.server.ThreadingHTTPServer((host, port), _Handler)
+    except OSError as error:
+        if error.errno == errno.EADDRINUSE:
+            raise ViewerError(f"port {port} on {host} is in use: choose another with"
+                              " --port (or --port 0 for any free one)") from None
+        raise ViewerError(f"cannot listen on {host}:{port}: {error.strerror}") from None
+    server.files = files  # type: ignore[attr-defined]
+    server.daemon_threads = True
+    return server
+
+
+def serve_in_thread(run_dirs: list[pathlib.Path], port: int = 0) -> tuple[
+        http.server.ThreadingHTTPServer, threading.Thread]:
+    """serve() in a daemon thread: for tests and notebooks. Stop with server.shutdown()."""
+    server = serve(run_dirs, port)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    return server, thread
+
+
+def address(server: http.server.ThreadingHTTPServer) -> str:
+    """The URL of a started server."""
+    host, port = server.server_address[:2]
+    return f"http://{host}:{port}/"

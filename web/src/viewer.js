@@ -1,0 +1,135 @@
+// papilio's web viewer: plays the flights' animated glTF with an orbit camera,
+// play/pause, a time slider, playback speed, the tracks as lines, and each
+// run's summary and plots. Served by `papilio view`; works offline.
+import * as THREE from "three";
+import { GLTFLoader } from "three/examples/jsm/loaders/GLTFLoader.js";
+import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
+
+const state = { ready: false, playing: true, speed: 1, time: 0, duration: 0, errors: [] };
+window.papilioViewer = state;  // read by the browser tests
+
+const canvas = document.getElementById("scene");
+const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(window.devicePixelRatio);
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0xcfe3f5);
+const camera = new THREE.PerspectiveCamera(40, 1, 0.005, 500);
+const controls = new OrbitControls(camera, canvas);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x557744, 2.2));
+const sun = new THREE.DirectionalLight(0xffffff, 1.5);
+sun.position.set(2, 5, 3);
+scene.add(sun);
+const ground = new THREE.GridHelper(40, 80, 0x6a8a5a, 0x8aa878);
+scene.add(ground);
+
+const play = document.getElementById("play");
+const slider = document.getElementById("time");
+const speed = document.getElementById("speed");
+const clockLabel = document.getElementById("clock");
+let mixer = null;
+let action = null;
+let followed = null;  // the first butterfly's body: the camera keeps it in view
+const followBox = document.getElementById("follow");
+const lastTarget = new THREE.Vector3();
+
+function resize() {
+  const { clientWidth: w, clientHeight: h } = canvas;
+  renderer.setSize(w, h, false);
+  camera.aspect = w / Math.max(h, 1);
+  camera.updateProjectionMatrix();
+}
+window.addEventListener("resize", resize);
+
+play.addEventListener("click", () => {
+  state.playing = !state.playing;
+  play.textContent = state.playing ? "Pause" : "Play";
+});
+speed.addEventListener("change", () => { state.speed = Number(speed.value); });
+slider.addEventListener("input", () => {
+  state.time = (Number(slider.value) / 1000) * state.duration;
+  if (mixer) mixer.setTime(state.time);
+});
+
+function addTracks(runs) {
+  for (const run of runs) {
+    const points = run.track.map(([x, y, z]) => new THREE.Vector3(x, y, z));
+    const line = new THREE.Line(new THREE.BufferGeometry().setFromPoints(points),
+                                new THREE.LineBasicMaterial({ color: 0xd9402a }));
+    scene.add(line);
+  }
+}
+
+function showRuns(runs) {
+  const panel = document.getElementById("runs");
+  for (const run of runs) {
+    const section = document.createElement("section");
+    const title = document.createElement("h2");
+    title.textContent = run.name;
+    section.appendChild(title);
+    const table = document.createElement("table");
+    for (const [key, value] of Object.entries(run.summary)) {
+      if (typeof value === "object") continue;
+      const row = table.insertRow();
+      row.insertCell().textContent = key;
+      row.insertCell().textContent =
+        typeof value === "number" ? Number(value.toPrecision(6)).toString() : String(value);
+    }
+    section.appendChild(table);
+    for (const plot of run.plots) {
+      const image = document.createElement("img");
+      image.src = plot;
+      image.alt = plot;
+      section.appendChild(image);
+    }
+    panel.appendChild(section);
+  }
+}
+
+async function start() {
+  resize();
+  const runs = await (await fetch("api/runs")).json();
+  showRuns(runs);
+  addTracks(runs);
+  const gltf = await new GLTFLoader().loadAsync("flight.glb");
+  scene.add(gltf.scene);
+  mixer = new THREE.AnimationMixer(gltf.scene);
+  const clip = gltf.animations[0];
+  action = mixer.clipAction(clip);
+  action.play();
+  state.duration = clip.duration;
+  followed = gltf.scene.getObjectByName("body") || gltf.scene.getObjectByName("body_0");
+  mixer.setTime(0);
+  followed.getWorldPosition(lastTarget);
+  controls.target.copy(lastTarget);
+  camera.position.copy(lastTarget).add(new THREE.Vector3(0.25, 0.12, 0.35));
+  controls.update();
+  state.ready = true;
+}
+
+const clock = new THREE.Clock();
+function frame() {
+  const dt = clock.getDelta();
+  if (mixer && state.playing) {
+    state.time = (state.time + dt * state.speed) % Math.max(state.duration, 1e-6);
+    mixer.setTime(state.time);
+    slider.value = String(Math.round((state.time / state.duration) * 1000));
+  }
+  clockLabel.textContent = `${state.time.toFixed(2)} / ${state.duration.toFixed(2)} s`;
+  if (followed && followBox.checked) {  // carry the camera along, keeping the user's view
+    const target = new THREE.Vector3();
+    followed.getWorldPosition(target);
+    const step = target.clone().sub(lastTarget);
+    camera.position.add(step);
+    controls.target.add(step);
+    lastTarget.copy(target);
+  }
+  controls.update();
+  renderer.render(scene, camera);
+  requestAnimationFrame(frame);
+}
+
+start().catch((error) => {
+  state.errors.push(String(error));
+  console.error(error);
+});
+requestAnimationFrame(frame);

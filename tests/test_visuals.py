@@ -68,10 +68,10 @@ def test_video_follows_the_flight(run_dir, tmp_path):
     assert yellow.sum() > 20
 
 
-def test_slow_motion_stretches_the_video(run_dir, tmp_path):
+def test_slow_motion_stretches_the_video_of_two_flights(run_dir, tmp_path):
     out = tmp_path / "slow.mp4"
-    assert cli.main(["render", str(run_dir), "--out", str(out), "--quiet", "--slowmo", "4",
-                     "--width", "160", "--height", "120", "--no-trail"]) == 0
+    assert cli.main(["render", str(run_dir), str(run_dir), "--out", str(out), "--quiet",
+                     "--slowmo", "4", "--width", "160", "--height", "120", "--no-trail"]) == 0
     assert sum(1 for _ in imageio.get_reader(str(out))) == 49
 
 

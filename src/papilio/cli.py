@@ -39,16 +39,6 @@ def _count(text: str) -> int:
     return value
 
 
-def _threads(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError("must be >= 0 (0: one per CPU)")
-    return value
-
-
 def _add_config_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=pathlib.Path,
                         help="TOML run configuration (see a run folder's config.toml)")
@@ -254,7 +244,7 @@ def parser() -> argparse.ArgumentParser:
     _add_config_options(fly)
     fly.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/fly"),
                      help="run folder to write (default runs/fly)")
-    fly.add_argument("--threads", type=_threads, default=1,
+    fly.add_argument("--threads", type=_count, default=1,
                      help="simulation threads, 0 for one per CPU (results do not depend on it)")
     fly.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     fly.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -279,7 +269,7 @@ def parser() -> argparse.ArgumentParser:
     opt.add_argument("--executor", choices=evaluation.EXECUTORS, default="local",
                      help="local (one Batch over this machine's cores) or ray")
     opt.add_argument("--address", help="Ray cluster address, with --executor ray")
-    opt.add_argument("--threads", type=_threads, default=0,
+    opt.add_argument("--threads", type=_count, default=0,
                      help="Batch threads of the local executor (default 0: one per CPU)")
     opt.add_argument("--quiet", action="store_true", help="no progress bar")
     opt.set_defaults(run=_optimize)

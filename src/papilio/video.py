@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import pathlib
 import tempfile
+import time
 from typing import Callable
 
 import imageio.v2 as imageio
@@ -75,14 +76,13 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
     out.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".mp4", dir=out.parent)
     os.close(handle)
-    import time as clock
-    start = clock.perf_counter()
+    start = time.perf_counter()
     try:
         with imageio.get_writer(temporary, fps=fps, codec="libx264", quality=8,
                                 macro_block_size=8, ffmpeg_log_level="error") as writer:
             lookat = None
             for frame in range(nframe):
-                time_s = frame / (fps * slowmo)
+                time_s = frame / (fps * slowmo)  # flight time shown by this frame
                 centres = []
                 for i, (flight, data) in enumerate(zip(flights, datas)):
                     data.qpos[:] = flight.sample(time_s)
@@ -110,7 +110,7 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
         if os.path.exists(temporary):
             os.remove(temporary)
     return {"frames": nframe, "duration_s": duration, "video_s": nframe / fps,
-            "render_s": clock.perf_counter() - start}
+            "render_s": time.perf_counter() - start}
 
 
 _TRAIL_SEGMENTS = 400

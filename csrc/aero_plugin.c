@@ -370,10 +370,12 @@ static void geom_velocity(const mjData* d, const Aero* aero, int g,
   mul_transpose(w_geom, R, body_vel);
 }
 
-// Eq. 1 for one panel: the signed force magnitude along its normal, N.
-static inline double panel_pressure(double k, const Panel* panel, double v_n) {
-  if (!panel->two_sided && v_n <= 0) return 0;
-  return -k * panel->area * fabs(v_n) * v_n;
+// Eq. 1 for one panel of area dA moving at v_n along its normal: the signed
+// force along the normal, N (k = rho cd / 2). A one-sided panel pushes only
+// when it advances into the air.
+static inline double eq1(double k, double area, int two_sided, double v_n) {
+  if (!two_sided && v_n <= 0) return 0;
+  return -k * area * fabs(v_n) * v_n;
 }
 
 // Add a wrench on body b (force and torque about point, world frame) to qfrc:
@@ -429,12 +431,7 @@ static void aero_apply(const mjModel* m, mjData* d, const Aero* aero) {
     for (int p = group->start; p < group->end; p++, packed += NPACKED) {
       double v_n = v_geom[0] * packed[0] + v_geom[1] * packed[1] + v_geom[2] * packed[2] +
                    w_geom[0] * packed[3] + w_geom[1] * packed[4] + w_geom[2] * packed[5];
-      double s;
-      if (group->two_sided) {
-        s = -k * packed[6] * fabs(v_n) * v_n;
-      } else {
-        s = v_n > 0 ? -k * packed[6] * v_n * v_n : 0.0;
-      }
+      double s = eq1(k, packed[6], group->two_sided, v_n);
       for (int j = 0; j < 3; j++) {
         force[j] += s * packed[j];
         torque[j] += s * packed[3 + j];
@@ -475,7 +472,7 @@ static void aero_rows(const mjModel* m, const mjData* d, const Aero* aero,
       geom_velocity(d, aero, g, d->xpos + 3 * b, body_vel, v_geom, w_geom, arm);
       cross3(v, w_geom, panel->centroid);
       for (int j = 0; j < 3; j++) v[j] += v_geom[j];
-      double s = panel_pressure(k, panel, dot3(v, panel->normal));
+      double s = eq1(k, panel->area, panel->two_sided, dot3(v, panel->normal));
       for (int j = 0; j < 3; j++) f[j] = s * panel->normal[j];
       mjtNum* row = rows + NCOL * p;
       row[COL_BODY] = b;

@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import pathlib
 import sys
-import tempfile
 
 from papilio import (aero, config, evaluation, experiments, flapping, gltf, model, morphology,
                      optimization, optimizers, replay, runs, simulation, stability, video,
@@ -207,11 +205,7 @@ def _model(args: argparse.Namespace) -> int:
     run_config = _run_config(args)
     butterfly, _ = experiments.build(run_config)
     out = pathlib.Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile("w", dir=out.parent, prefix=f".{out.name}.",
-                                     delete=False) as file:
-        file.write(butterfly.to_xml())
-    os.replace(file.name, out)
+    runs.write_text(out, butterfly.to_xml())
     m = butterfly.model
     print(f"{out}: {m.nbody - 1} bodies, {m.njnt} joints, {m.nu} servos, aerodynamics"
           f" {aero.PLUGIN_NAME}; open it with: python -m mujoco.viewer --mjcf {out}")

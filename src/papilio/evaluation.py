@@ -56,8 +56,7 @@ def fly_weights(config_toml: str, weights: np.ndarray, variant: str,
     flights = flights_for(config_toml, nthread)
     controller = controllers.NeuralFeathering(
         weights, flights.butterfly.butterfly.feather_range_rad)
-    score = fitness.Eq5(variant, flights.params.dt_s,
-                        altitude_limit_m=flights.params.altitude_limit_m)
+    score = fitness.Eq5.of_flight(flights.params, variant)
     record = flights.run(len(weights), controller, score=score)
     return record, fitness.flight_fitness(record)
 

@@ -68,8 +68,7 @@ def fly(run_config: config.RunConfig, out: pathlib.Path, nthread: int = 1,
     controller = None
     if weights is not None:
         controller = controllers.NeuralFeathering(weights, butterfly.butterfly.feather_range_rad)
-    score = fitness.Eq5(run_config.optimize.fitness, run_config.flight.dt_s,
-                        altitude_limit_m=run_config.flight.altitude_limit_m)
+    score = fitness.Eq5.of_flight(run_config.flight, run_config.optimize.fitness)
     start = time.perf_counter()
     record = flights.run(1, controller, progress=progress, score=score)
     wall = time.perf_counter() - start

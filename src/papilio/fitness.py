@@ -47,6 +47,11 @@ class Eq5:
             raise FitnessError(f"unknown fitness {self.variant!r}; choose one of:"
                                f" {', '.join(VARIANTS)}")
 
+    @classmethod
+    def of_flight(cls, params: simulation.FlightParams, variant: str) -> "Eq5":
+        """Eq. 5 for flights run with params (their dt and altitude band)."""
+        return cls(variant, params.dt_s, altitude_limit_m=params.altitude_limit_m)
+
     def __call__(self, forward_m: np.ndarray, altitude_m: np.ndarray) -> np.ndarray:
         x, y = forward_m, altitude_m
         if self.variant == "literal":

@@ -9,15 +9,13 @@ butterfly flies along +x with +y up. Rotations are glTF's (x, y, z, w).
 
 from __future__ import annotations
 
-import os
 import pathlib
-import tempfile
 
 import mujoco
 import numpy as np
 import pygltflib
 
-from papilio import model, replay
+from papilio import model, replay, runs
 
 _BODIES = (model.BODY, *model.WINGS)
 
@@ -147,14 +145,6 @@ def export_glb(run_dirs: list[pathlib.Path], out: pathlib.Path, fps: float = 60.
     flights = [replay.load(run_dir) for run_dir in run_dirs]
     document = flight_document(flights, fps, spacing_m)
     out = pathlib.Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-    os.close(handle)
-    try:
-        document.save_binary(temporary)
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, out)
-    finally:
-        if os.path.exists(temporary):
-            os.remove(temporary)
+    with runs.atomic_path(out) as temporary:
+        document.save_binary(str(temporary))
     return out

@@ -35,15 +35,6 @@ class OptimizationError(ValueError):
     """A run folder that cannot be started or resumed; the message says why."""
 
 
-def _write_atomic(path: pathlib.Path, text: str) -> None:
-    temporary = path.with_name(f".{path.name}.tmp")
-    with open(temporary, "w") as file:
-        file.write(text)
-        file.flush()
-        os.fsync(file.fileno())
-    os.replace(temporary, path)
-
-
 def _read_log(path: pathlib.Path, generations: int) -> list[dict]:
     """The first `generations` complete records of the log, rewriting it to them."""
     records = []
@@ -58,7 +49,7 @@ def _read_log(path: pathlib.Path, generations: int) -> list[dict]:
     if len(records) != generations:
         raise OptimizationError(f"{path} holds {len(records)} complete generations but the"
                                 f" checkpoint has {generations}: the run folder is damaged")
-    _write_atomic(path, "".join(json.dumps(r) + "\n" for r in records))
+    runs.write_text(path, "".join(json.dumps(r) + "\n" for r in records))
     return records
 
 
@@ -152,7 +143,7 @@ def optimize(run_config: config.RunConfig, out: pathlib.Path, resume: bool = Fal
             log.flush()
             os.fsync(log.fileno())
         history.append(record)
-        _write_atomic(out / CHECKPOINT, json.dumps({
+        runs.write_text(out / CHECKPOINT, json.dumps({
             "papilio_version": papilio.__version__, "config_toml": config_toml,
             "generation": optimizer.generation, "optimizer": optimizer.state(),
             "wall_s": wall_before + time.perf_counter() - start}))
@@ -201,13 +192,13 @@ def _finish(run_config: config.RunConfig, config_toml: str, out: pathlib.Path,
         "H": optimizer.best_fitness,
     }
     runs.write_npz(out / experiments.TRAJECTORY, experiments.trajectory_arrays(record))
-    _write_atomic(out / WEIGHTS, json.dumps(weights, indent=2) + "\n")
+    runs.write_json(out / WEIGHTS, weights)
     plots.fitness_history(history, out / PLOTS[0])
     plots.feathering(record, out / PLOTS[1])
     plots.track(record, out / PLOTS[2], altitude_limit_m=run_config.flight.altitude_limit_m,
                 label="optimised", overlay=(flapping_only, "flapping only"))
     plots.pitch(record, out / PLOTS[3])
-    _write_atomic(out / SUMMARY, json.dumps(summary, indent=2) + "\n")
+    runs.write_json(out / SUMMARY, summary)
     return summary
 
 

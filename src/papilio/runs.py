@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import pathlib
 import shutil
 import tempfile
@@ -58,8 +59,38 @@ def staged(out: pathlib.Path, overwrite: bool = False) -> Iterator[pathlib.Path]
             shutil.rmtree(stage)
 
 
+@contextlib.contextmanager
+def atomic_path(out: pathlib.Path, suffix: str = "") -> Iterator[pathlib.Path]:
+    """Yield a temporary path beside out that replaces out when the block succeeds.
+
+    The file appears whole or not at all: on an exception the temporary file is
+    removed and out is untouched. suffix keeps an extension writers rely on.
+    """
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    handle, name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=suffix, dir=out.parent)
+    os.close(handle)
+    temporary = pathlib.Path(name)
+    try:
+        yield temporary
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, out)
+    finally:
+        if temporary.exists():
+            temporary.unlink()
+
+
+def write_text(path: pathlib.Path, text: str) -> None:
+    """Write text to path atomically (flushed to disk before it replaces path)."""
+    with atomic_path(path) as temporary:
+        with open(temporary, "w") as file:
+            file.write(text)
+            file.flush()
+            os.fsync(file.fileno())
+
+
 def write_json(path: pathlib.Path, value: dict) -> None:
-    path.write_text(json.dumps(value, indent=2, sort_keys=False) + "\n")
+    write_text(path, json.dumps(value, indent=2) + "\n")
 
 
 def write_npz(path: pathlib.Path, arrays: dict[str, np.ndarray]) -> None:

@@ -3,15 +3,12 @@
 The camera follows the butterflies (smoothly, so that the wingbeat does not
 shake it), the body's centre-of-mass track is drawn as a trail, and several
 flights can share the scene, each shifted to the side. Rendering needs an
-offscreen OpenGL: EGL (the default on a headless Linux, see papilio/__init__)
-or OSMesa (MUJOCO_GL=osmesa).
+offscreen OpenGL: EGL (the default on a headless Linux, see papilio/__init__).
 """
 
 from __future__ import annotations
 
-import os
 import pathlib
-import tempfile
 import time
 from typing import Callable
 
@@ -19,7 +16,7 @@ import imageio.v2 as imageio
 import mujoco
 import numpy as np
 
-from papilio import model, replay
+from papilio import model, replay, runs
 
 
 class VideoError(ValueError):
@@ -60,7 +57,8 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
     except Exception as error:  # the GL back ends raise several types
         raise VideoError(
             f"offscreen rendering is unavailable ({error}): install EGL (Debian: libegl1"
-            " libgl1-mesa-dri) or OSMesa (libosmesa6, with MUJOCO_GL=osmesa)") from None
+            " libegl-mesa0 libgl1-mesa-dri) and set MUJOCO_GL=egl before mujoco is"
+            " imported") from None
     datas = [mujoco.MjData(flight.butterfly.model) for flight in flights]
     option = mujoco.MjvOption()
     camera = mujoco.MjvCamera()
@@ -72,13 +70,10 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
     body = m.body(model.BODY).id
     tracks = [flight.com_track(flight.time_s) - np.array([0.0, i * spacing_m, 0.0])
               for i, flight in enumerate(flights)]
-    out = pathlib.Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".mp4", dir=out.parent)
-    os.close(handle)
     start = time.perf_counter()
     try:
-        with imageio.get_writer(temporary, fps=fps, codec="libx264", quality=8,
+        with runs.atomic_path(pathlib.Path(out), suffix=".mp4") as temporary, imageio.get_writer(
+                str(temporary), fps=fps, codec="libx264", quality=8,
                                 macro_block_size=8, ffmpeg_log_level="error") as writer:
             lookat = None
             for frame in range(nframe):
@@ -103,12 +98,8 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
                 writer.append_data(renderer.render())
                 if progress:
                     progress(frame + 1, nframe)
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, out)
     finally:
         renderer.close()
-        if os.path.exists(temporary):
-            os.remove(temporary)
     return {"frames": nframe, "duration_s": duration, "video_s": nframe / fps,
             "render_s": time.perf_counter() - start}
 

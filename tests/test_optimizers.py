@@ -159,3 +159,28 @@ def test_flight_score_sums_eq5_over_every_step(butterfly, curve):
     com = record.com_m[0, 1:]  # one sample per step
     expected = score(com[None, :, 0], com[None, :, 2]).sum()
     assert record.score[0] == pytest.approx(expected, rel=1e-12)
+
+
+def test_cmaes_checkpoint_continues_in_another_process(tmp_path):
+    """A resumed run is a new process, whose numpy global random state is another."""
+    import subprocess
+    import sys
+    import textwrap
+    half, _ = run("cmaes", rastrigin, seed=2, generations=10)
+    (tmp_path / "state.json").write_text(json.dumps(half.state()))
+    whole, _ = run("cmaes", rastrigin, seed=2, generations=20)
+    script = textwrap.dedent(f"""
+        import json, numpy as np
+        from papilio import optimizers
+        np.random.seed(12345)  # a different global state than the first process had
+        def rastrigin(x):
+            return -(10 * x.shape[1] + np.sum(x**2 - 10 * np.cos(2 * np.pi * x), axis=1))
+        opt = optimizers.restore(json.load(open({str(tmp_path / 'state.json')!r})))
+        for _ in range(10):
+            opt.tell(rastrigin(opt.ask()))
+        print(json.dumps(opt.best_position.tolist()))
+    """)
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    np.testing.assert_array_equal(json.loads(result.stdout), whole.best_position)

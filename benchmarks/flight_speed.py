@@ -40,7 +40,8 @@ def naive_flight(params: simulation.FlightParams) -> tuple[float, np.ndarray]:
     curve = flapping.FlappingCurve.from_params(flapping.FlappingParams())
     flights = simulation.Flights(with_air, curve, params, nthread=1)  # for the start state
     m, data = vacuum.model, mujoco.MjData(vacuum.model)
-    table = aero_reference.panel_table(m, bodies=[1, 2, 3])
+    table = aero_reference.panel_table(m, bodies=[m.body(name).id for name in
+                                                  (model.BODY, *model.WINGS)])
     a = vacuum.aero
     data.qpos[:] = flights.initial_qpos()
     data.qvel[:] = flights.initial_qvel()

@@ -193,7 +193,7 @@ def test_body_sums_of_the_panel_forces(butterfly):
     torque = panels.body_torque(data)
     np.testing.assert_allclose(force.sum(axis=0), data.qfrc_passive[:3], rtol=1e-10)
     # per body: the force and torque about its centre of mass, from the panels one by one
-    for body in (1, 2, 3):
+    for body in (1, 2, 4):  # body, wing_left, wing_right
         rows = panels.body == body
         np.testing.assert_allclose(force[body], panels.force[rows].sum(axis=0), rtol=1e-12)
         arm = panels.centroid[rows] - data.xipos[body]

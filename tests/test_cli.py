@@ -105,4 +105,4 @@ def test_model_command_writes_loadable_mjcf(tmp_path, capsys):
     assert "mujoco.viewer" in capsys.readouterr().out
     import mujoco
     m = mujoco.MjModel.from_xml_path(str(out))
-    assert m.nbody == 4 and m.nplugin == 1
+    assert m.nbody == 6 and m.nplugin == 1

@@ -24,8 +24,12 @@ def test_preset_carries_the_papers_numbers():
 def test_model_signature(butterfly):
     m = butterfly.model
     names = [m.body(i).name for i in range(m.nbody)]
-    assert names == ["world", "body", "wing_left", "wing_right"]
-    np.testing.assert_allclose(m.body_mass[1:], [0.266e-3, 0.0265e-3, 0.0265e-3], rtol=1e-12)
+    # the *_pattern bodies are the wings' colour, welded to them, without mass or panels
+    assert names == ["world", "body", "wing_left", "wing_left_pattern", "wing_right",
+                     "wing_right_pattern"]
+    np.testing.assert_allclose(m.body_mass[1:], [0.266e-3, 0.0265e-3, 0, 0.0265e-3, 0],
+                               rtol=1e-12)
+    assert m.body_jntnum[[3, 5]].tolist() == [0, 0] and m.body_plugin[[3, 5]].tolist() == [-1, -1]
     assert m.body_subtreemass[1] == pytest.approx(0.319e-3, rel=1e-12)
     assert (m.nq, m.nv, m.nu) == (11, 10, 4)
     for joint, (lo, hi) in (("flap_left", (-75, 90)), ("flap_right", (-75, 90)),
@@ -39,10 +43,10 @@ def test_model_signature(butterfly):
 def test_panel_counts(butterfly):
     data = mujoco.MjData(butterfly.model)
     panels = aero.panel_forces(butterfly.model, data)
-    counts = np.bincount(panels.body, minlength=4)
+    counts = np.bincount(panels.body, minlength=6)
     # body: 6 around x 9 rings of the profile -> 6 * 2 * 8 + 2 * 6 caps;
     # wing: 20 sectors of the 21-point outline x 2 rings -> 20 * (1 + 2)
-    assert counts.tolist() == [0, 108, 60, 60]
+    assert counts.tolist() == [0, 108, 60, 0, 60, 0]
     assert not panels.two_sided[panels.body == 1].any()  # closed body: one-sided
     assert panels.two_sided[panels.body > 1].all()  # open wings: two-sided sheets
 

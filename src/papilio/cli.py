@@ -207,7 +207,8 @@ def _model(args: argparse.Namespace) -> int:
     out = pathlib.Path(args.out)
     runs.write_text(out, butterfly.to_xml())
     m = butterfly.model
-    print(f"{out}: {m.nbody - 1} bodies, {m.njnt} joints, {m.nu} servos, aerodynamics"
+    rigid = int((m.body_mass > 0).sum())
+    print(f"{out}: {rigid} rigid bodies, {m.njnt} joints, {m.nu} servos, aerodynamics"
           f" {aero.PLUGIN_NAME}; open it with: python -m mujoco.viewer --mjcf {out}")
     return 0
 

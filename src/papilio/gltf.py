@@ -32,27 +32,39 @@ def _y_up_quat(quat: np.ndarray) -> np.ndarray:
     return np.stack([x, z, -y, w], axis=-1)
 
 
-def _body_mesh(m: mujoco.MjModel, body: int) -> tuple[np.ndarray, np.ndarray]:
-    """Flat-shaded triangles of a body's mesh geoms in its frame: positions and
-    normals (3 per face, y-up), float32."""
-    positions, normals = [], []
-    start = m.body_geomadr[body]
-    for geom in range(start, start + m.body_geomnum[body]):
-        if m.geom_type[geom] != mujoco.mjtGeom.mjGEOM_MESH:
-            continue
-        mesh = m.geom_dataid[geom]
-        vertices = m.mesh_vert[m.mesh_vertadr[mesh]:m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]]
-        faces = m.mesh_face[m.mesh_faceadr[mesh]:m.mesh_faceadr[mesh] + m.mesh_facenum[mesh]]
-        rotation = np.zeros(9)
-        mujoco.mju_quat2Mat(rotation, m.geom_quat[geom])
-        placed = vertices.astype(float) @ rotation.reshape(3, 3).T + m.geom_pos[geom]
-        triangles = placed[faces]  # (nf, 3, 3)
-        normal = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
-        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
-        positions.append(triangles.reshape(-1, 3))
-        normals.append(np.repeat(normal, 3, axis=0))
-    return (y_up(np.concatenate(positions)).astype(np.float32),
-            y_up(np.concatenate(normals)).astype(np.float32))
+def _rotation(quat: np.ndarray) -> np.ndarray:
+    matrix = np.zeros(9)
+    mujoco.mju_quat2Mat(matrix, quat)
+    return matrix.reshape(3, 3)
+
+
+def _body_parts(m: mujoco.MjModel, body: int) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
+    """Flat-shaded triangles of the mesh geoms of a body and of the bodies welded to
+    it (no joints: its colour pattern), in the body's frame: per geom, positions
+    and normals (3 per face, y-up, float32) and its colour."""
+    parts = []
+    welded = [(body, np.zeros(3), np.eye(3))] + [
+        (child, m.body_pos[child], _rotation(m.body_quat[child]))
+        for child in range(m.nbody)
+        if m.body_parentid[child] == body and m.body_jntnum[child] == 0 and child != body]
+    for owner, offset, turn in welded:
+        start = m.body_geomadr[owner]
+        for geom in range(start, start + m.body_geomnum[owner]):
+            if m.geom_type[geom] != mujoco.mjtGeom.mjGEOM_MESH:
+                continue
+            mesh = m.geom_dataid[geom]
+            vertices = m.mesh_vert[m.mesh_vertadr[mesh]:m.mesh_vertadr[mesh]
+                                   + m.mesh_vertnum[mesh]]
+            faces = m.mesh_face[m.mesh_faceadr[mesh]:m.mesh_faceadr[mesh] + m.mesh_facenum[mesh]]
+            in_owner = vertices.astype(float) @ _rotation(m.geom_quat[geom]).T + m.geom_pos[geom]
+            triangles = (in_owner @ turn.T + offset)[faces]  # (nf, 3, 3), body frame
+            normal = np.cross(triangles[:, 1] - triangles[:, 0],
+                              triangles[:, 2] - triangles[:, 0])
+            normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+            parts.append((y_up(triangles.reshape(-1, 3)).astype(np.float32),
+                          y_up(np.repeat(normal, 3, axis=0)).astype(np.float32),
+                          tuple(float(c) for c in m.geom_rgba[geom])))
+    return parts
 
 
 class _Buffer:
@@ -87,11 +99,18 @@ def flight_document(flights: list[replay.Flight], fps: float = 60.0,
     to the side), animated at fps samples per second."""
     document = pygltflib.GLTF2(asset=pygltflib.Asset(version="2.0", generator="papilio"))
     buffer = _Buffer(document)
-    colours = {model.BODY: (0.10, 0.09, 0.08, 1.0), "wing": (0.96, 0.83, 0.30, 1.0)}
-    for name, rgba in colours.items():
-        document.materials.append(pygltflib.Material(
-            name=name, doubleSided=True, pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
-                baseColorFactor=list(rgba), metallicFactor=0.0, roughnessFactor=0.8)))
+    materials: dict[tuple, int] = {}
+
+    def material(rgba: tuple) -> int:
+        """The index of the material of a geom colour (sRGB as MuJoCo's, alpha)."""
+        if rgba not in materials:
+            linear = [c ** 2.2 for c in rgba[:3]] + [rgba[3]]  # glTF factors are linear
+            document.materials.append(pygltflib.Material(
+                name=f"colour_{len(materials)}", doubleSided=True,
+                pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
+                    baseColorFactor=linear, metallicFactor=0.0, roughnessFactor=0.8)))
+            materials[rgba] = len(document.materials) - 1
+        return materials[rgba]
     scene = pygltflib.Scene(nodes=[])
     animation = pygltflib.Animation(name="flight", channels=[], samplers=[])
     duration = max(flight.duration_s for flight in flights)
@@ -104,13 +123,12 @@ def flight_document(flights: list[replay.Flight], fps: float = 60.0,
         pos = pos + np.array([0.0, -index * spacing_m, 0.0])
         for body_name in _BODIES:
             body = m.body(body_name).id
-            positions, normals = _body_mesh(m, body)
-            material = 0 if body_name == model.BODY else 1
             document.meshes.append(pygltflib.Mesh(name=body_name, primitives=[
                 pygltflib.Primitive(attributes=pygltflib.Attributes(
                     POSITION=buffer.add(positions, "VEC3", pygltflib.ARRAY_BUFFER, bounds=True),
                     NORMAL=buffer.add(normals, "VEC3", pygltflib.ARRAY_BUFFER)),
-                    material=material)]))
+                    material=material(rgba))
+                for positions, normals, rgba in _body_parts(m, body)]))
             rotation = _y_up_quat(quat[:, body])
             # keep neighbouring samples on the same hemisphere, so interpolation is short
             flip = np.cumprod(np.where(np.sum(rotation[1:] * rotation[:-1], axis=1) < 0,

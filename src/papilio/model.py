@@ -26,9 +26,15 @@ GRAVITY_M_S2 = 9.81
 START_HEIGHT_M = 1.0
 """Height of the body's frame above the (visual only) ground at qpos0, m."""
 
-# Swallowtail colours for viewers and renderers (sRGB, alpha)
-_WING_RGBA = (0.96, 0.83, 0.30, 1.0)
+# Swallowtail colours for viewers and renderers (sRGB, alpha): a black wing
+# whose yellow field leaves a black outer band, on a black body
+_WING_RGBA = (0.08, 0.07, 0.06, 1.0)
+_FIELD_RGBA = (0.96, 0.83, 0.30, 1.0)
 _BODY_RGBA = (0.10, 0.09, 0.08, 1.0)
+_FIELD_SCALE = 0.78
+"""Size of the yellow field relative to the wing, about the wing's centroid."""
+_FIELD_LIFT_M = 5e-5
+"""Height of the field above and below the wing plate, m (visual only)."""
 
 
 class ModelError(ValueError):
@@ -166,6 +172,17 @@ def _build_spec(butterfly: morphology.ButterflyParams, aero_params: aero.AeroPar
         mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
         wing.add_geom(name=wing_name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=wing_name,
                       mass=0, rgba=_WING_RGBA, contype=0, conaffinity=0)
+        # the colour pattern: a body welded to the wing, without mass or panels
+        field = vertices.copy()
+        field[:, :2] = com[:2] + _FIELD_SCALE * (vertices[:, :2] - com[:2])
+        spec.add_mesh(name=f"{wing_name}_field", uservert=field.ravel().tolist(),
+                      userface=faces.ravel().tolist()).inertia = (
+            mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
+        pattern = wing.add_body(name=f"{wing_name}_pattern")
+        for lift in (_FIELD_LIFT_M, -_FIELD_LIFT_M):
+            pattern.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"{wing_name}_field",
+                             pos=[0, 0, lift], mass=0, rgba=_FIELD_RGBA, contype=0,
+                             conaffinity=0)
         if instance:
             aero.attach(wing, instance)
     return spec

@@ -53,8 +53,6 @@ class ZeroFeathering:
         return np.zeros_like(observation.pitch_rad)
 
 
-
-
 class NeuralFeathering:
     """Ooe et al.'s 4-4-1 feed-forward network, one weight vector per flight.
 

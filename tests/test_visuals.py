@@ -31,7 +31,7 @@ def test_glb_passes_the_khronos_validator(run_dir, tmp_path):
     out = tmp_path / "flight.glb"
     assert cli.main(["export", str(run_dir), "--out", str(out)]) == 0
     report = validate(out)
-    assert report["numErrors"] == 0, report["messages"]
+    assert report["numErrors"] == 0 and report["numWarnings"] == 0, report["messages"]
     document = GLTF2().load(str(out))
     assert [n.name for n in document.nodes] == ["body", "wing_left", "wing_right"]
     channels = document.animations[0].channels
@@ -47,7 +47,8 @@ def test_glb_passes_the_khronos_validator(run_dir, tmp_path):
 def test_glb_of_two_flights_has_two_butterflies(run_dir, tmp_path):
     out = tmp_path / "two.glb"
     assert cli.main(["export", str(run_dir), str(run_dir), "--out", str(out)]) == 0
-    assert validate(out)["numErrors"] == 0
+    report = validate(out)
+    assert report["numErrors"] == 0 and report["numWarnings"] == 0, report["messages"]
     document = GLTF2().load(str(out))
     assert len(document.nodes) == 6
     assert document.nodes[3].translation[2] == pytest.approx(0.3)  # shifted to the side
@@ -132,3 +133,47 @@ def test_viewer_refuses_a_port_in_use(run_dir, capsys):
         port = taken.getsockname()[1]
         assert cli.main(["view", str(run_dir), "--port", str(port)]) == 2
     assert f"port {port}" in capsys.readouterr().err
+
+
+def test_render_that_fails_midway_leaves_nothing(run_dir, tmp_path, monkeypatch):
+    from papilio import video
+
+    class Broken:
+        calls = 0
+
+        def __init__(self, writer):
+            self.writer = writer
+
+        def __enter__(self):
+            self.writer.__enter__()
+            return self
+
+        def __exit__(self, *exc):
+            return self.writer.__exit__(*exc)
+
+        def append_data(self, frame):
+            Broken.calls += 1
+            if Broken.calls == 5:
+                raise OSError("disk full")
+            self.writer.append_data(frame)
+
+    real = video.imageio.get_writer
+    monkeypatch.setattr(video.imageio, "get_writer", lambda *a, **k: Broken(real(*a, **k)))
+    out = tmp_path / "v.mp4"
+    assert cli.main(["render", str(run_dir), "--out", str(out), "--quiet", "--width", "160",
+                     "--height", "120"]) == 2
+    assert Broken.calls == 5  # it did fail in the middle of the video
+    assert list(tmp_path.iterdir()) == []  # neither the video nor its temporary file
+
+
+def test_odd_sizes_and_bad_ports_are_refused(run_dir, tmp_path, capsys):
+    assert cli.main(["render", str(run_dir), "--out", str(tmp_path / "v.mp4"),
+                     "--width", "321"]) == 2
+    assert "even" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["view", str(run_dir), "--port", "70000"])
+    assert "0 to 65535" in capsys.readouterr().err
+
+
+def test_run_folders_are_readable_by_others(run_dir):
+    assert run_dir.stat().st_mode & 0o055 == 0o055

@@ -18,8 +18,15 @@ try {
   page.on("pageerror", (error) => errors.push(String(error)));
   page.on("request", (request) => requests.push(request.url()));
   await page.goto(url);
-  await page.waitForFunction(() => window.papilioViewer && window.papilioViewer.ready,
-                             null, { timeout: 60000 });
+  try {
+    await page.waitForFunction(() => window.papilioViewer && window.papilioViewer.ready,
+                               null, { timeout: 60000 });
+  } catch (error) {  // say why the page never got ready
+    console.log(JSON.stringify({ errors, notReady: String(error), viewerErrors:
+      await page.evaluate(() => window.papilioViewer && window.papilioViewer.errors) }));
+    process.exitCode = 1;
+    throw error;
+  }
   const first = await page.evaluate(() => window.papilioViewer.time);
   await page.waitForTimeout(1500);
   const second = await page.evaluate(() => window.papilioViewer.time);

@@ -1,5 +1,5 @@
 // Validate a .glb with the Khronos glTF validator; print its JSON report.
-// Usage: node tools/validate_gltf.mjs FILE.glb
+// Usage: node web/validate_gltf.mjs FILE.glb
 import { readFile } from "node:fs/promises";
 import validator from "gltf-validator";
 

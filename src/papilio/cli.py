@@ -14,7 +14,7 @@ from papilio import (aero, config, evaluation, experiments, flapping, gltf, mode
 _ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
            flapping.FlappingError, aero.AeroError, model.ModelError, simulation.SimulationError,
            optimization.OptimizationError, optimizers.OptimizerError, evaluation.ExecutorError,
-           replay.ReplayError, video.VideoError, viewer.ViewerError, OSError)
+           replay.ReplayError, video.VideoError, viewer.ViewerError, gltf.GltfError, OSError)
 
 
 def _positive(text: str) -> float:
@@ -34,6 +34,13 @@ def _count(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
     if value < 0:
         raise argparse.ArgumentTypeError("must be an integer >= 0")
+    return value
+
+
+def _port(text: str) -> int:
+    value = _count(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError("must be a port number, 0 to 65535")
     return value
 
 
@@ -294,7 +301,7 @@ def parser() -> argparse.ArgumentParser:
 
     view = commands.add_parser("view", help="play flights in a local web page")
     view.add_argument("run_dirs", type=pathlib.Path, nargs="+", metavar="RUN_DIR")
-    view.add_argument("--port", type=_count, default=8000,
+    view.add_argument("--port", type=_port, default=8000,
                       help="port on 127.0.0.1 (default 8000; 0: any free one)")
     view.add_argument("--open", action="store_true", help="open the page in a browser")
     view.set_defaults(run=_view)

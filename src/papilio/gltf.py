@@ -20,6 +20,10 @@ from papilio import model, replay, runs
 _BODIES = (model.BODY, *model.WINGS)
 
 
+class GltfError(ValueError):
+    """An export option is invalid; the message names it."""
+
+
 def y_up(vectors: np.ndarray) -> np.ndarray:
     """MuJoCo's z-up vectors (..., 3) in glTF's y-up frame."""
     return np.stack([vectors[..., 0], vectors[..., 2], -vectors[..., 1]], axis=-1)
@@ -120,7 +124,7 @@ def flight_document(flights: list[replay.Flight], fps: float = 60.0,
     for index, flight in enumerate(flights):
         m = flight.butterfly.model
         pos, quat = flight.poses(times)
-        pos = pos + np.array([0.0, -index * spacing_m, 0.0])
+        pos = pos + flight.offset(index, spacing_m)
         for body_name in _BODIES:
             body = m.body(body_name).id
             document.meshes.append(pygltflib.Mesh(name=body_name, primitives=[
@@ -159,7 +163,7 @@ def export_glb(run_dirs: list[pathlib.Path], out: pathlib.Path, fps: float = 60.
                spacing_m: float = 0.3) -> pathlib.Path:
     """Write the flights of run_dirs as one animated .glb; the file appears whole or not at all."""
     if not (np.isfinite(fps) and 1 <= fps <= 1000):
-        raise replay.ReplayError(f"--fps must be in [1, 1000], got {fps}")
+        raise GltfError(f"--fps must be in [1, 1000], got {fps}")
     flights = [replay.load(run_dir) for run_dir in run_dirs]
     document = flight_document(flights, fps, spacing_m)
     out = pathlib.Path(out)

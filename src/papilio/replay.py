@@ -33,6 +33,12 @@ class Flight:
     qpos: np.ndarray
     """(S, nq) state vectors at those times."""
 
+    @staticmethod
+    def offset(index: int, spacing_m: float) -> np.ndarray:
+        """The world shift of the index-th of several flights shown together, (3,) m:
+        each one spacing_m further to the right (-y) than the one before."""
+        return np.array([0.0, -index * spacing_m, 0.0])
+
     @property
     def duration_s(self) -> float:
         return float(self.time_s[-1])
@@ -46,27 +52,25 @@ class Flight:
     def poses(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World position (T, nbody, 3) and orientation (T, nbody, 4), w x y z, of
         every body at the samples nearest to times_s."""
-        m = self.butterfly.model
-        data = mujoco.MjData(m)
-        pos = np.zeros((len(times_s), m.nbody, 3))
-        quat = np.zeros((len(times_s), m.nbody, 4))
-        for i, t in enumerate(times_s):
-            data.qpos[:] = self.sample(t)
-            mujoco.mj_kinematics(m, data)
-            pos[i], quat[i] = data.xpos, data.xquat
+        pos, quat, _ = self._kinematics(times_s)
         return pos, quat
 
     def com_track(self, times_s: np.ndarray) -> np.ndarray:
         """World centre of mass of the body at the samples nearest to times_s, (T, 3)."""
+        return self._kinematics(times_s)[2][:, self.butterfly.model.body(model.BODY).id]
+
+    def _kinematics(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """xpos, xquat and xipos of every body at the samples nearest to times_s."""
         m = self.butterfly.model
         data = mujoco.MjData(m)
-        body = m.body(model.BODY).id
-        track = np.zeros((len(times_s), 3))
+        pos = np.zeros((len(times_s), m.nbody, 3))
+        quat = np.zeros((len(times_s), m.nbody, 4))
+        com = np.zeros((len(times_s), m.nbody, 3))
         for i, t in enumerate(times_s):
             data.qpos[:] = self.sample(t)
             mujoco.mj_kinematics(m, data)
-            track[i] = data.xipos[body]
-        return track
+            pos[i], quat[i], com[i] = data.xpos, data.xquat, data.xipos
+        return pos, quat, com
 
 
 def load(run_dir: str | pathlib.Path) -> Flight:
@@ -85,18 +89,23 @@ def load(run_dir: str | pathlib.Path) -> Flight:
         raise ReplayError(str(error)) from None
     try:
         with np.load(trajectory_path) as arrays:
-            if "qpos" not in arrays.files or "time_s" not in arrays.files:
-                raise ReplayError(f"{trajectory_path} has no qpos/time_s arrays (an older or"
-                                  " foreign file): run the flight again")
-            time_s, qpos = arrays["time_s"], arrays["qpos"]
+            names = set(arrays.files)
+            time_s = arrays["time_s"] if "time_s" in names else None
+            qpos = arrays["qpos"] if "qpos" in names else None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
         raise ReplayError(f"{trajectory_path} is truncated or corrupt ({error}):"
                           " run the flight again") from None
+    if time_s is None or qpos is None:
+        raise ReplayError(f"{trajectory_path} has no qpos/time_s arrays (an older or foreign"
+                          " file): run the flight again")
     butterfly = model.build(run_config.butterfly, run_config.aero, run_config.servo,
                             timestep_s=run_config.flight.dt_s, with_plugin=False)
-    if qpos.ndim != 2 or qpos.shape[1] != butterfly.model.nq or len(time_s) != len(qpos):
+    if qpos.ndim != 2 or qpos.shape[1] != butterfly.model.nq:
         raise ReplayError(f"{trajectory_path}: qpos has shape {qpos.shape}, the model needs"
                           f" (samples, {butterfly.model.nq})")
+    if time_s.shape != (len(qpos),):
+        raise ReplayError(f"{trajectory_path}: {len(qpos)} qpos samples but time_s has shape"
+                          f" {time_s.shape}")
     valid = np.flatnonzero(np.isfinite(qpos).all(axis=1))
     if len(valid) < 2:
         raise ReplayError(f"{trajectory_path} has fewer than two valid samples")

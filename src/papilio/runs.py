@@ -41,6 +41,9 @@ def staged(out: pathlib.Path, overwrite: bool = False) -> Iterator[pathlib.Path]
     check_destination(out, overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)
     stage = pathlib.Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(stage, 0o777 & ~umask)  # mkdtemp's 0700 would stay on the run folder
     try:
         yield stage
         if out.exists():

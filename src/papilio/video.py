@@ -46,6 +46,8 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
     """
     _check("--width", width, 16, 3840)
     _check("--height", height, 16, 2160)
+    if width % 2 or height % 2:
+        raise VideoError(f"--width and --height must be even (H.264), got {width}x{height}")
     _check("--fps", fps, 1, 240)
     _check("--slowmo", slowmo, 0.01, 1000)
     flights = [replay.load(run_dir) for run_dir in run_dirs]
@@ -59,33 +61,34 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
             f"offscreen rendering is unavailable ({error}): install EGL (Debian: libegl1"
             " libegl-mesa0 libgl1-mesa-dri) and set MUJOCO_GL=egl before mujoco is"
             " imported") from None
-    datas = [mujoco.MjData(flight.butterfly.model) for flight in flights]
-    option = mujoco.MjvOption()
-    camera = mujoco.MjvCamera()
-    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-    camera.azimuth, camera.elevation = 120.0, -20.0
-    camera.distance = 0.35 + spacing_m * (len(flights) - 1)
-    duration = max(flight.duration_s for flight in flights)
-    nframe = max(1, int(round(duration * slowmo * fps)) + 1)
-    body = m.body(model.BODY).id
-    tracks = [flight.com_track(flight.time_s) - np.array([0.0, i * spacing_m, 0.0])
-              for i, flight in enumerate(flights)]
-    start = time.perf_counter()
     try:
-        with runs.atomic_path(pathlib.Path(out), suffix=".mp4") as temporary, imageio.get_writer(
-                str(temporary), fps=fps, codec="libx264", quality=8,
-                                macro_block_size=8, ffmpeg_log_level="error") as writer:
+        datas = [mujoco.MjData(flight.butterfly.model) for flight in flights]
+        option = mujoco.MjvOption()
+        camera = mujoco.MjvCamera()
+        camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        camera.azimuth, camera.elevation = 120.0, -20.0
+        camera.distance = 0.35 + spacing_m * (len(flights) - 1)
+        follow = 1.0 - np.exp(-1.0 / (fps * slowmo * _CAMERA_LAG_S))  # per frame, any frame rate
+        duration = max(flight.duration_s for flight in flights)
+        nframe = max(1, int(round(duration * slowmo * fps)) + 1)
+        body = m.body(model.BODY).id
+        tracks = [flight.com_track(flight.time_s) + flight.offset(i, spacing_m)
+                  for i, flight in enumerate(flights)]
+        start = time.perf_counter()
+        with runs.atomic_path(pathlib.Path(out), suffix=".mp4") as temporary, \
+                imageio.get_writer(str(temporary), fps=fps, codec="libx264", quality=8,
+                                   macro_block_size=2, ffmpeg_log_level="error") as writer:
             lookat = None
             for frame in range(nframe):
                 time_s = frame / (fps * slowmo)  # flight time shown by this frame
                 centres = []
                 for i, (flight, data) in enumerate(zip(flights, datas)):
                     data.qpos[:] = flight.sample(time_s)
-                    data.qpos[1] -= i * spacing_m
+                    data.qpos[0:3] += flight.offset(i, spacing_m)
                     mujoco.mj_kinematics(flight.butterfly.model, data)
                     centres.append(data.xipos[body].copy())
                 target = np.mean(centres, axis=0)
-                lookat = target if lookat is None else lookat + 0.15 * (target - lookat)
+                lookat = target if lookat is None else lookat + follow * (target - lookat)
                 camera.lookat[:] = lookat
                 renderer.update_scene(datas[0], camera=camera, scene_option=option)
                 for flight, data in zip(flights[1:], datas[1:]):
@@ -104,6 +107,8 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
             "render_s": time.perf_counter() - start}
 
 
+_CAMERA_LAG_S = 0.2
+"""Time constant of the camera following the butterflies, s of flight."""
 _TRAIL_SEGMENTS = 400
 _TRAIL_RGBA = np.array([0.85, 0.25, 0.15, 0.9], dtype=np.float32)
 

@@ -2,8 +2,8 @@
 
 The page (``viewer_page/``: index.html and the three.js bundle built from
 ``web/src/viewer.js``) is served with the flights' animated glTF, each run's
-summary and plots, and the centre-of-mass tracks, all from memory or the run
-folders; nothing is fetched from the internet.
+summary and plots, and the centre-of-mass tracks, all read from the run folders
+once at start and served from memory; nothing is fetched from the internet.
 """
 
 from __future__ import annotations
@@ -16,13 +16,13 @@ import threading
 
 import numpy as np
 
-from papilio import gltf, replay
+from papilio import experiments, gltf, optimization, replay
 
 PAGE_DIR = pathlib.Path(__file__).with_name("viewer_page")
 _TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
           ".png": "image/png", ".glb": "model/gltf-binary", ".json": "application/json",
           ".txt": "text/plain; charset=utf-8"}
-_PLOTS = ("track.png", "pitch.png", "flapping.png", "fitness.png", "feathering.png")
+
 
 
 class ViewerError(ValueError):
@@ -37,32 +37,39 @@ def site(run_dirs: list[pathlib.Path], spacing_m: float = 0.3) -> dict[str, byte
     runs = []
     for index, (run_dir, flight) in enumerate(zip(run_dirs, flights)):
         summary_path = pathlib.Path(run_dir) / "summary.json"
-        summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+        try:
+            summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+        except ValueError:
+            raise ViewerError(f"{summary_path} is not valid JSON: run the flight again") from None
         plots = []
-        for name in _PLOTS:
+        for name in dict.fromkeys(experiments.PLOTS + optimization.PLOTS):
             path = pathlib.Path(run_dir) / name
             if path.exists():
                 url = f"/runs/{index}/{name}"
                 files[url] = path.read_bytes()
                 plots.append(url.lstrip("/"))
         runs.append({"name": pathlib.Path(run_dir).resolve().name, "summary": summary,
-                     "plots": plots, "track": _track(flight, index * spacing_m)})
+                     "plots": plots, "track": _track(flight, flight.offset(index, spacing_m))})
     files["/api/runs"] = json.dumps(runs).encode()
     for path in PAGE_DIR.iterdir():
-        files["/" + path.name] = path.read_bytes()
+        if path.is_file():
+            files["/" + path.name] = path.read_bytes()
     files["/"] = files["/index.html"]
     return files
 
 
-def _track(flight: replay.Flight, shift_m: float, points: int = 1500) -> list[list[float]]:
+def _track(flight: replay.Flight, shift: np.ndarray, points: int = 1500) -> list[list[float]]:
     """The body's centre-of-mass track in glTF's y-up frame, at most `points` points."""
     times = np.linspace(0.0, flight.duration_s, min(points, len(flight.time_s)))
-    com = flight.com_track(times) - np.array([0.0, shift_m, 0.0])
+    com = flight.com_track(times) + shift
     return np.round(gltf.y_up(com), 5).tolist()
 
 
 class _Handler(http.server.BaseHTTPRequestHandler):
-    def do_GET(self) -> None:  # noqa: N802 (the standard library's name)
+    def do_HEAD(self) -> None:  # noqa: N802 (the standard library's names)
+        self.do_GET(head=True)
+
+    def do_GET(self, head: bool = False) -> None:  # noqa: N802
         path = self.path.split("?", 1)[0]
         body = self.server.files.get(path)  # type: ignore[attr-defined]
         if body is None:
@@ -75,7 +82,8 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", "no-store")
         self.end_headers()
-        self.wfile.write(body)
+        if not head:
+            self.wfile.write(body)
 
     def log_message(self, format: str, *args) -> None:
         pass  # quiet: the command prints its URL once

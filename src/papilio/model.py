@@ -94,10 +94,6 @@ class ButterflyModel:
         return self.spec.to_xml()
 
 
-def _quat_x(angle: float) -> list[float]:
-    return [math.cos(angle / 2), math.sin(angle / 2), 0.0, 0.0]
-
-
 def _build_spec(butterfly: morphology.ButterflyParams, aero_params: aero.AeroParams,
                 timestep_s: float, with_plugin: bool) -> mujoco.MjSpec:
     spec = mujoco.MjSpec()

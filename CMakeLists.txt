@@ -15,14 +15,17 @@ execute_process(
   COMMAND_ERROR_IS_FATAL ANY)
 message(STATUS "MuJoCo: ${MUJOCO_DIR}")
 
-add_library(papilio_aero MODULE csrc/aero_plugin.c)
+add_library(papilio_aero MODULE csrc/aero_plugin.c csrc/drive_plugin.c)
 target_include_directories(papilio_aero PRIVATE "${MUJOCO_DIR}/include")
 target_link_libraries(papilio_aero PRIVATE m)
 if(APPLE)
   target_link_options(papilio_aero PRIVATE -undefined dynamic_lookup)
 endif()
-# -fno-math-errno: sqrt needs no errno branch, so the per-panel loops vectorise
-target_compile_options(papilio_aero PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno)
+# -fno-math-errno: sqrt needs no errno branch, so the per-panel loops vectorise;
+# -ffp-contract=off: no fused multiply-adds, so that papilio.drive's flapping
+# commands have the bits of the Python path's numpy on every CPU
+target_compile_options(papilio_aero PRIVATE -Wall -Wextra -Wno-unused-parameter -fno-math-errno
+                       -ffp-contract=off)
 set_target_properties(papilio_aero PROPERTIES
   C_STANDARD 11
   C_VISIBILITY_PRESET hidden

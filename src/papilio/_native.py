@@ -1,8 +1,8 @@
-"""Loads the compiled ``papilio.aero`` plugin into the running MuJoCo.
+"""Loads the compiled ``papilio.aero`` and ``papilio.drive`` plugins into the running MuJoCo.
 
 MuJoCo calls :func:`load_plugin` at ``import mujoco`` through the
 ``mujoco.plugins`` entry point, so any program that imports mujoco can load
-MJCF that uses ``papilio.aero``. Only the standard library is imported here:
+MJCF that uses ``papilio.aero`` or ``papilio.drive``. Only the standard library is imported here:
 this runs while ``mujoco`` itself is still being imported.
 """
 
@@ -52,6 +52,10 @@ def library() -> ctypes.CDLL:
     lib.papilio_aero_panels.restype = ctypes.c_int
     lib.papilio_aero_panels.argtypes = [
             ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+    lib.papilio_drive_curve.restype = ctypes.c_int
+    lib.papilio_drive_curve.argtypes = [
+            ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_void_p]
+    lib.papilio_drive_weights_offset.restype = ctypes.c_int
     _library = lib
     return lib
 
@@ -67,5 +71,6 @@ def check_version(runtime_version: int) -> None:
 
 
 def load_plugin() -> None:
-    """Entry point of group ``mujoco.plugins``: registers ``papilio.aero``."""
+    """Entry point of group ``mujoco.plugins``: registers ``papilio.aero`` and
+    ``papilio.drive``."""
     library()

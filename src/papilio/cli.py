@@ -7,13 +7,13 @@ import math
 import pathlib
 import sys
 
-from papilio import (aero, config, controllers, evaluation, experiments, fitness, flapping,
+from papilio import (aero, config, controllers, drive, evaluation, experiments, fitness, flapping,
                      gltf, model, morphology, networks, optimization, optimizers, presets,
                      replay, runs, simulation, stability, sweep, trajectory, video, viewer)
 
 _ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
            flapping.FlappingError, aero.AeroError, model.ModelError, simulation.SimulationError,
-           optimization.OptimizationError, optimizers.OptimizerError, evaluation.ExecutorError,
+           optimization.OptimizationError, optimizers.OptimizerError, drive.DriveError, evaluation.ExecutorError,
            replay.ReplayError, video.VideoError, viewer.ViewerError, gltf.GltfError,
            trajectory.TrajectoryError, sweep.SweepError, OSError)
 
@@ -95,8 +95,9 @@ class _ProgressBar:
             self._bar.close()
 
 
-def _fly(args: argparse.Namespace) -> int:
-    weights = None
+def _weights_config(args: argparse.Namespace) -> None:
+    """With --weights: resolve it (a run folder or a shipped network) and, without
+    --config, take the config the weights were trained with."""
     if args.weights:
         args.weights = networks.resolve(args.weights)  # a run folder or a shipped network
         optimization.load_weights(args.weights)  # a readable file, before its config
@@ -109,6 +110,11 @@ def _fly(args: argparse.Namespace) -> int:
                         f"--weights {args.weights} was trained with preset {trained!r}, not"
                         f" --preset {args.preset!r}: drop --preset, or give --preset {trained}")
                 args.preset = None
+
+
+def _fly(args: argparse.Namespace) -> int:
+    weights = None
+    _weights_config(args)
     run_config = _run_config(args)
     if args.weights:
         weights = optimization.load_weights(args.weights, run_config.controller)
@@ -282,14 +288,23 @@ def _view(args: argparse.Namespace) -> int:
 
 
 def _model(args: argparse.Namespace) -> int:
+    _weights_config(args)
     run_config = _run_config(args)
-    butterfly, _ = experiments.build(run_config)
+    weights = (optimization.load_weights(args.weights, run_config.controller)
+               if args.weights else None)
+    butterfly, curve = experiments.build(run_config)
+    what = "no drive (set ctrl yourself)"
+    if not args.no_drive:
+        butterfly = drive.standalone(butterfly, curve, run_config, weights)
+        what = (f"{drive.PLUGIN_NAME} with the {run_config.controller.describe()} network"
+                if weights is not None else f"{drive.PLUGIN_NAME}, flapping only")
     out = pathlib.Path(args.out)
     runs.write_text(out, butterfly.to_xml())
     m = butterfly.model
     rigid = int((m.body_mass > 0).sum())
     print(f"{out}: {rigid} rigid bodies, {m.njnt} joints, {m.nu} servos, aerodynamics"
-          f" {aero.PLUGIN_NAME}; open it with: python -m mujoco.viewer --mjcf {out}")
+          f" {aero.PLUGIN_NAME}, {what}; open it with: python -m mujoco.viewer --mjcf {out}"
+          " (and load keyframe 'start')")
     return 0
 
 
@@ -418,6 +433,13 @@ def parser() -> argparse.ArgumentParser:
     _add_config_options(mjcf)
     mjcf.add_argument("--out", type=pathlib.Path, default=pathlib.Path("butterfly.xml"),
                       help="MJCF file to write (default butterfly.xml)")
+    mjcf.add_argument("--weights", type=pathlib.Path, metavar="RUN_DIR",
+                      help="fly the network of an optimize run folder (or a shipped network:"
+                           f" {', '.join(networks.names()) or 'none'}) in the model's"
+                           f" {drive.PLUGIN_NAME} plugin; its config comes with it")
+    mjcf.add_argument("--no-drive", action="store_true",
+                      help=f"leave out {drive.PLUGIN_NAME}: the servos hold ctrl as the host"
+                           " sets it")
     mjcf.set_defaults(run=_model)
 
     stab = commands.add_parser("stability", help="eq. 4 time-step bounds of the model")

@@ -186,6 +186,7 @@ _SECTIONS: dict[str, dict[str, _Converter]] = {
         "optimizer": _plain("optimizer", _string),
         "seed": _plain("seed", _integer),
         "fitness": _plain("fitness", _string),
+        "compiled": _plain("compiled", _boolean),
     },
     "search": {
         "particles": _plain("particles", _integer),

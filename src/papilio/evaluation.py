@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from papilio import config, controllers, experiments, fitness, simulation
+from papilio import config, controllers, drive, experiments, fitness, simulation
 
 
 class ExecutorError(ValueError):
@@ -57,6 +57,14 @@ def flights_for(config_toml: str, nthread: int) -> simulation.Flights:
     return simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread)
 
 
+@functools.lru_cache(maxsize=4)
+def compiled_for(config_toml: str, variant: str, nthread: int) -> drive.CompiledFlights:
+    """The CompiledFlights of a config and fitness variant, built once per process."""
+    run_config = config_for(config_toml)
+    return drive.CompiledFlights(flights_for(config_toml, nthread), run_config.controller,
+                                 variant, run_config.cruise, nthread=nthread)
+
+
 def fitness_for(config_toml: str, variant: str) -> fitness.Eq5 | fitness.Cruise:
     """The fitness variant (optimize.fitness) for the flights of a config."""
     run_config = config_for(config_toml)
@@ -81,8 +89,14 @@ def fly_weights(config_toml: str, weights: np.ndarray, variant: str, nthread: in
 
 def evaluate_chunk(config_toml: str, weights: np.ndarray, variant: str,
                    nthread: int) -> Evaluation:
-    """Evaluate weight vectors (rows) in one Batch."""
-    record, h = fly_weights(config_toml, weights, variant, nthread, sink=simulation.DISCARD)
+    """Evaluate weight vectors (rows) in one Batch: in the papilio.drive plugin
+    with optimize.compiled, else on the Python path."""
+    if config_for(config_toml).optimize.compiled:
+        record = compiled_for(config_toml, variant, nthread).run(weights)
+        h = fitness_for(config_toml, variant).flight_fitness(record)
+    else:
+        record, h = fly_weights(config_toml, weights, variant, nthread,
+                                sink=simulation.DISCARD)
     return Evaluation(fitness=h, steps=record.steps.copy(),
                       final_x_m=record.final_com_m[:, 0].copy(),
                       terminated=list(record.terminated))

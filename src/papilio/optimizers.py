@@ -71,6 +71,11 @@ class OptimizeParams:
     """Seed of the optimiser's random generator: same seed, same run."""
     fitness: str = "literal"
     """Eq. 5 as printed ('literal', the paper's) or 'corrected' ((1 - |y|) x)."""
+    compiled: bool = False
+    """Evaluate the flights with the wing drive and network in the papilio.drive
+    plugin (papilio.drive.CompiledFlights, the fast path); False: in Python (the
+    reference, whose bits earlier runs have). The two agree to rounding, which
+    a flight's chaos then grows."""
 
     def validate(self) -> None:
         if self.optimizer not in OPTIMIZERS:

@@ -1,0 +1,911 @@
+// papilio.drive: the wing drive, the feathering network and a flight's
+// bookkeeping as a MuJoCo engine plugin, so that a butterfly flaps and flies
+// with its trained network in any MuJoCo host (the viewer, mujoco.rollout, C),
+// with no Python between a flight's first and last step.
+//
+// Each step, before the actuators are computed (the plugin's passive-force
+// callback, which adds no force), the plugin writes the butterfly's four servo
+// commands into ctrl:
+//
+//   - flapping (both wings): the feed-forward command of the flapping curve,
+//       ctrl = q_d + (2 zeta / wn) q_d' + q_d'' / wn^2,
+//     where q_d(t) is a periodic shape-preserving cubic (PCHIP) through the
+//     keyframes, wrapped over one wingbeat, and wn, zeta the servos' natural
+//     frequency and damping ratio; the network may modulate q_d to
+//     q_c + a (q_d - q_c) + d (amplitude factor a, offset d, q_c the middle of
+//     the curve's range), a and d ramped linearly over each control period
+//     from their old values to the new ones;
+//   - feathering (both wings): the network's output, clipped to the
+//     feathering joint's range, held over each control period (0 without a
+//     network).
+//
+// The network ("network" paper or mlp) runs at the start of every control
+// period on the state of that moment: inputs (each divided by its scale)
+// through tanh hidden layers to a linear output layer, mapped onto each
+// output's range as papilio.controllers does (the paper's 4-4-1 by
+// (1 + tanh) / 2 onto the feathering range; the mlp by a shifted tanh that
+// gives the output's nominal value at 0). Its weights live in plugin_state,
+// one copy per simulation, set from config "weights" when the data is reset.
+//
+// After each step (the advance callback) the plugin checks the new state and
+// keeps the flight's sums: a flight ends when its altitude leaves the band
+// (|z - z0| > altitude_limit, that step counted), or on a non-finite state or a
+// body speed above divergence_speed (that step not counted); from then on the
+// sums stay as they were and the physics goes on (a host stops when it likes).
+// The sums: the fitness's per-step terms ("fitness" literal, corrected: Ooe et
+// al.'s eq. 5 on the paper's scale of one term per 1/1.2e-4 s; cruise: seconds
+// within altitude_tolerance of the start), and the servos' positive and net
+// mechanical work, P = (gear F - D v) v per servo, positive summing max(P, 0).
+// The start (time 0) is wherever the data is at time 0: forward at time 0
+// restarts the bookkeeping there.
+//
+// plugin_state layout (STATE_* below; papilio.drive reads it by these offsets):
+//   0 status: 0 flying, 1 left the altitude band, 2 non-finite state,
+//     3 body speed above divergence_speed
+//   1 steps flown, 2 score (fitness sum), 3 positive work J, 4 net work J,
+//   5-7 body centre of mass at the start (world, m),
+//   8-10 centre of mass at the last counted step, relative to the start (m),
+//   11 body pitch there (rad), 12 feathering command (rad),
+//   13-14 amplitude factor from, to; 15-16 offset from, to (rad),
+//   17 last control step, 18 last counted step, 19 started (1 after time 0),
+//   20... the network's weights (nweight).
+//
+// Config attributes (all numbers SI, angles in rad):
+//   keyframes        "phase angle ..." of one wingbeat, phases in [0, 1)  required
+//   frequency        wingbeat frequency, Hz                                 required
+//   servo            "wn zeta": servo natural frequency (rad/s), damping    required
+//   body             the free body whose pose is observed          default "body"
+//   flap             the two flapping actuators    default "flap_left flap_right"
+//   feather          the two feathering actuators  default "feather_left feather_right"
+//   control_period   network period, s (a multiple of the time step)  default 1e-3
+//   network          none, paper or mlp                              default none
+//   layers           units per layer, inputs to outputs (mlp; paper: 4 4 1)
+//   inputs           mlp inputs: pitch altitude flap flap_state forward_velocity
+//                    vertical_velocity pitch_rate
+//   scales           one scale per input (its unit)
+//   outputs          mlp outputs: feathering flap_offset flap_amplitude
+//   offset_range     "low high" of flap_offset, rad          default "-0.349 0.349"
+//   amplitude_range  "low high" of flap_amplitude            default "0.7 1.1"
+//   weights          the network's weights (layer by layer: matrix row-major, biases)
+//   altitude_limit   m                                               default 0.5
+//   divergence_speed m/s                                             default 100
+//   fitness          none, literal, corrected or cruise              default none
+//   level_band       eq. 5's |y| up to which h = x, m                default 0.05
+//   altitude_tolerance  cruise's level tolerance, m                  default 0.05
+// A malformed or missing value makes the model fail to load with a message
+// naming the key.
+
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <mujoco/mujoco.h>
+
+#define PAPILIO_EXPORT __attribute__((visibility("default")))
+
+enum {
+  STATE_STATUS = 0,
+  STATE_STEPS,
+  STATE_SCORE,
+  STATE_POSITIVE_WORK,
+  STATE_NET_WORK,
+  STATE_COM0,
+  STATE_FINAL_COM = STATE_COM0 + 3,
+  STATE_FINAL_PITCH = STATE_FINAL_COM + 3,
+  STATE_FEATHER,
+  STATE_AMPLITUDE,   // from, to
+  STATE_OFFSET = STATE_AMPLITUDE + 2,  // from, to
+  STATE_LAST_CONTROL = STATE_OFFSET + 2,
+  STATE_LAST_STEP,
+  STATE_STARTED,
+  STATE_WEIGHTS,
+};
+
+enum { FLYING = 0, LEFT_BAND = 1, NON_FINITE = 2, TOO_FAST = 3 };
+enum { NET_NONE = 0, NET_PAPER, NET_MLP };
+enum { FIT_NONE = 0, FIT_LITERAL, FIT_CORRECTED, FIT_CRUISE };
+enum { IN_PITCH = 0, IN_ALTITUDE, IN_FLAP, IN_FLAP_STATE, IN_FORWARD, IN_VERTICAL,
+       IN_PITCH_RATE, NINPUT_KIND };
+enum { OUT_FEATHERING = 0, OUT_OFFSET, OUT_AMPLITUDE, NOUTPUT_KIND };
+
+static const char* kInputNames[NINPUT_KIND] = {
+    "pitch", "altitude", "flap", "flap_state", "forward_velocity", "vertical_velocity",
+    "pitch_rate"};
+static const char* kOutputNames[NOUTPUT_KIND] = {"feathering", "flap_offset",
+                                                 "flap_amplitude"};
+
+#define MAX_LAYERS 16
+#define MAX_UNITS 1024
+#define PAPER_DT (1e-4 / 1.2)
+
+static const char* kAttributes[] = {
+    "keyframes", "frequency", "servo", "body", "flap", "feather", "control_period",
+    "network", "layers", "inputs", "scales", "outputs", "offset_range",
+    "amplitude_range", "weights", "altitude_limit", "divergence_speed", "fitness",
+    "level_band", "altitude_tolerance"};
+
+typedef struct {
+  // the flapping curve: npiece cubic pieces on knots x, coefficients of
+  // s^3, s^2, s, 1 (s = phase - x[i]) as scipy's PPoly keeps them
+  int npiece;
+  double* x;
+  double* c;
+  double frequency, wn, zeta;
+  double centre, half_stroke, amplitude_max, flap_low, flap_high;
+  double feather_low, feather_high;
+  int flap_act[2], feather_act[2];
+  int act_qpos[4], act_dof[4];  // flap left, right, feather left, right
+  int body, qpos_free, dof_free;
+  double ipos[3];
+  int control_steps;
+  double dt;
+  // the network
+  int network, nlayer, nweight, ninput, noutput;
+  int sizes[MAX_LAYERS + 1];
+  int input[NINPUT_KIND], output[NOUTPUT_KIND];
+  double scale[NINPUT_KIND];
+  double low[NOUTPUT_KIND], nominal[NOUTPUT_KIND], high[NOUTPUT_KIND];
+  double half[NOUTPUT_KIND], shift[NOUTPUT_KIND], tanh_shift[NOUTPUT_KIND];
+  int modulates;
+  double scratch[2][MAX_UNITS];
+  // termination and sums
+  double altitude_limit, divergence_speed, level_band, altitude_tolerance;
+  int fitness;
+} Drive;
+
+// ---------------------------------------------------------------- config
+
+// Up to max numbers of a key into out; returns how many, or -1 (with a
+// warning) if the text holds something else or a non-finite number.
+static int parse_numbers(const mjModel* m, int instance, const char* key, double* out,
+                         int max) {
+  const char* text = mj_getPluginConfig(m, instance, key);
+  if (!text) return 0;
+  const char* p = text;
+  int n = 0;
+  for (;;) {
+    while (*p == ' ' || *p == '\t' || *p == '\n' || *p == '\r') p++;
+    if (!*p) break;
+    char* end = NULL;
+    double value = strtod(p, &end);
+    if (end == p || !isfinite(value)) {
+      mju_warning("papilio.drive: config '%s' must hold finite numbers, got '%.60s'", key,
+                  text);
+      return -1;
+    }
+    if (n == max) {
+      mju_warning("papilio.drive: config '%s' holds more than %d numbers", key, max);
+      return -1;
+    }
+    out[n++] = value;
+    p = end;
+  }
+  return n;
+}
+
+// Exactly n numbers, or the defaults when the key is absent (required: an error).
+static int read_exact(const mjModel* m, int instance, const char* key, double* out, int n,
+                      int required) {
+  double buffer[8];
+  int got = parse_numbers(m, instance, key, buffer, 8);
+  if (got < 0) return -1;
+  if (got == 0 && !required) return 0;
+  if (got != n) {
+    mju_warning("papilio.drive: config '%s' must hold %d number(s), got %d", key, n, got);
+    return -1;
+  }
+  memcpy(out, buffer, n * sizeof(double));
+  return 0;
+}
+
+// The words of a key, each matched against names; returns how many, -1 on an unknown one.
+static int read_names(const mjModel* m, int instance, const char* key, const char** names,
+                      int nname, int* out, int max) {
+  const char* text = mj_getPluginConfig(m, instance, key);
+  if (!text) return 0;
+  int n = 0;
+  const char* p = text;
+  for (;;) {
+    while (*p == ' ' || *p == '\t' || *p == '\n') p++;
+    if (!*p) break;
+    int len = 0;
+    while (p[len] && p[len] != ' ' && p[len] != '\t' && p[len] != '\n') len++;
+    int found = -1;
+    for (int i = 0; i < nname; i++) {
+      if ((int)strlen(names[i]) == len && strncmp(p, names[i], len) == 0) found = i;
+    }
+    if (found < 0 || n == max) {
+      char allowed[256] = "";
+      for (int i = 0; i < nname; i++) {
+        strncat(allowed, names[i], sizeof(allowed) - strlen(allowed) - 2);
+        if (i + 1 < nname) strncat(allowed, ", ", sizeof(allowed) - strlen(allowed) - 1);
+      }
+      mju_warning("papilio.drive: config '%s': unknown or repeated name '%.*s'; choose from:"
+                  " %s", key, len, p, allowed);
+      return -1;
+    }
+    for (int i = 0; i < n; i++) {
+      if (out[i] == found) {
+        mju_warning("papilio.drive: config '%s' names '%s' twice", key, names[found]);
+        return -1;
+      }
+    }
+    out[n++] = found;
+    p += len;
+  }
+  return n;
+}
+
+// One of names (default when absent), or -1 with a warning.
+static int read_choice(const mjModel* m, int instance, const char* key, const char** names,
+                       int nname, int fallback) {
+  const char* text = mj_getPluginConfig(m, instance, key);
+  if (!text || !text[0]) return fallback;
+  for (int i = 0; i < nname; i++) {
+    if (strcmp(text, names[i]) == 0) return i;
+  }
+  char allowed[128] = "";
+  for (int i = 0; i < nname; i++) {
+    strncat(allowed, names[i], sizeof(allowed) - strlen(allowed) - 2);
+    if (i + 1 < nname) strncat(allowed, ", ", sizeof(allowed) - strlen(allowed) - 1);
+  }
+  mju_warning("papilio.drive: config '%s' must be one of %s, got '%s'", key, allowed, text);
+  return -1;
+}
+
+// Two actuator names (key, else fallback) on hinge joints.
+static int read_actuators(const mjModel* m, int instance, const char* key,
+                          const char* fallback, int out[2]) {
+  const char* text = mj_getPluginConfig(m, instance, key);
+  if (!text || !text[0]) text = fallback;
+  char a[128], b[128], extra[2];
+  if (sscanf(text, "%127s %127s %1s", a, b, extra) != 2) {
+    mju_warning("papilio.drive: config '%s' must name two actuators, got '%s'", key, text);
+    return -1;
+  }
+  const char* names[2] = {a, b};
+  for (int i = 0; i < 2; i++) {
+    int id = mj_name2id(m, mjOBJ_ACTUATOR, names[i]);
+    if (id < 0 || m->actuator_trntype[id] != mjTRN_JOINT ||
+        m->jnt_type[m->actuator_trnid[2 * id]] != mjJNT_HINGE) {
+      mju_warning("papilio.drive: config '%s': '%s' is not an actuator on a hinge joint"
+                  " (id %d)", key, names[i], id);
+      return -1;
+    }
+    out[i] = id;
+  }
+  return 0;
+}
+
+// The shape-preserving cubic of scipy's PchipInterpolator through (x, y),
+// n > 2 points: its slopes (weighted harmonic means inside, Moler's one-sided
+// three-point estimate at the ends), then the pieces as CubicHermiteSpline
+// writes them, operation for operation, so that the curve has scipy's bits.
+static double sign(double v) { return (v > 0) - (v < 0); }
+
+static double edge_slope(double h0, double h1, double m0, double m1) {
+  double d = ((2 * h0 + h1) * m0 - h0 * m1) / (h0 + h1);
+  if (sign(d) != sign(m0)) return 0.0;
+  if (sign(m0) != sign(m1) && fabs(d) > 3. * fabs(m0)) return 3. * m0;
+  return d;
+}
+
+static void pchip(const double* x, const double* y, int n, double* c) {
+  double h[64], mk[64], dk[64];
+  for (int k = 0; k < n - 1; k++) {
+    h[k] = x[k + 1] - x[k];
+    mk[k] = (y[k + 1] - y[k]) / h[k];
+  }
+  for (int k = 1; k < n - 1; k++) {
+    if (sign(mk[k]) != sign(mk[k - 1]) || mk[k] == 0 || mk[k - 1] == 0) {
+      dk[k] = 0.0;
+    } else {
+      double w1 = 2 * h[k] + h[k - 1], w2 = h[k] + 2 * h[k - 1];
+      dk[k] = 1.0 / ((w1 / mk[k - 1] + w2 / mk[k]) / (w1 + w2));
+    }
+  }
+  dk[0] = edge_slope(h[0], h[1], mk[0], mk[1]);
+  dk[n - 1] = edge_slope(h[n - 2], h[n - 3], mk[n - 2], mk[n - 3]);
+  for (int k = 0; k < n - 1; k++) {
+    double slope = (y[k + 1] - y[k]) / h[k];
+    double t = (dk[k] + dk[k + 1] - 2 * slope) / h[k];
+    c[4 * k + 0] = t / h[k];
+    c[4 * k + 1] = (slope - dk[k]) / h[k] - t;
+    c[4 * k + 2] = dk[k];
+    c[4 * k + 3] = y[k];
+  }
+}
+
+static void drive_free(Drive* drive) {
+  if (!drive) return;
+  free(drive->x);
+  free(drive->c);
+  free(drive);
+}
+
+#define MAX_KEYFRAMES 24  // wrapped with 3 on each side: at most 30 knots
+
+static int read_curve(const mjModel* m, int instance, Drive* drive) {
+  double table[2 * MAX_KEYFRAMES + 1];
+  int got = parse_numbers(m, instance, "keyframes", table, 2 * MAX_KEYFRAMES + 1);
+  if (got < 0) return -1;
+  if (got % 2 || got < 6 || got > 2 * MAX_KEYFRAMES) {
+    mju_warning("papilio.drive: config 'keyframes' must hold 3 to %d (phase, angle) pairs,"
+                " got %d number(s)", MAX_KEYFRAMES, got);
+    return -1;
+  }
+  int n = got / 2;
+  for (int i = 0; i < n; i++) {
+    double phase = table[2 * i];
+    if (phase < 0 || phase >= 1 || (i > 0 && phase <= table[2 * i - 2])) {
+      mju_warning("papilio.drive: config 'keyframes': phases must increase strictly within"
+                  " [0, 1)");
+      return -1;
+    }
+  }
+  // wrap the table as papilio.flapping does: the last and first keyframes of
+  // the neighbouring wingbeats on either side
+  int wrap = n - 1 < 3 ? n - 1 : 3, nknot = n + 2 * wrap;
+  double x[MAX_KEYFRAMES + 6], y[MAX_KEYFRAMES + 6];
+  for (int i = 0; i < wrap; i++) {
+    x[i] = table[2 * (n - wrap + i)] - 1;
+    y[i] = table[2 * (n - wrap + i) + 1];
+    x[wrap + n + i] = table[2 * i] + 1;
+    y[wrap + n + i] = table[2 * i + 1];
+  }
+  double low = INFINITY, high = -INFINITY;
+  for (int i = 0; i < n; i++) {
+    x[wrap + i] = table[2 * i];
+    y[wrap + i] = table[2 * i + 1];
+    low = fmin(low, y[wrap + i]);
+    high = fmax(high, y[wrap + i]);
+  }
+  drive->npiece = nknot - 1;
+  drive->x = malloc(nknot * sizeof(double));
+  drive->c = malloc(4 * drive->npiece * sizeof(double));
+  if (!drive->x || !drive->c) return -1;
+  memcpy(drive->x, x, nknot * sizeof(double));
+  pchip(x, y, nknot, drive->c);
+  drive->centre = (low + high) / 2;
+  drive->half_stroke = (high - low) / 2;
+  int joint = m->actuator_trnid[2 * drive->flap_act[0]];
+  drive->flap_low = m->jnt_range[2 * joint];
+  drive->flap_high = m->jnt_range[2 * joint + 1];
+  if (low < drive->flap_low - 1e-9 || high > drive->flap_high + 1e-9) {
+    mju_warning("papilio.drive: config 'keyframes': the curve spans [%g, %g] rad, outside"
+                " the flapping joint's range [%g, %g]", low, high, drive->flap_low,
+                drive->flap_high);
+    return -1;
+  }
+  double span = drive->flap_high - drive->flap_low;
+  drive->amplitude_max = high > low ? span / (high - low) : INFINITY;
+  return 0;
+}
+
+// Piece of phase (scipy's find_interval: x[i] <= phase < x[i + 1]).
+static int piece_of(const Drive* drive, double phase) {
+  int lo = 0, hi = drive->npiece - 1;
+  while (lo < hi) {
+    int mid = (lo + hi + 1) / 2;
+    if (drive->x[mid] <= phase) lo = mid; else hi = mid - 1;
+  }
+  return lo;
+}
+
+// The curve's angle (rad), rate (rad/s) and acceleration (rad/s^2) at time,
+// evaluated as scipy's PPoly and its derivatives are (powers of s summed from
+// the constant term up).
+static void curve_at(const Drive* drive, double time, double out[3]) {
+  double phase = fmod(time * drive->frequency, 1.0);
+  if (phase != 0 && phase < 0) phase += 1.0;
+  int i = piece_of(drive, phase);
+  const double* c = drive->c + 4 * i;
+  double s = phase - drive->x[i], s2 = s * s, s3 = s2 * s;
+  out[0] = 0.0 + c[3] * 1.0 * 1.0;
+  out[0] = out[0] + c[2] * s * 1.0;
+  out[0] = out[0] + c[1] * s2 * 1.0;
+  out[0] = out[0] + c[0] * s3 * 1.0;
+  double r = 0.0 + (c[2] * 1.0) * 1.0 * 1.0;
+  r = r + (c[1] * 2.0) * s * 1.0;
+  r = r + (c[0] * 3.0) * s2 * 1.0;
+  double a = 0.0 + (c[1] * 2.0) * 1.0 * 1.0;
+  a = a + (c[0] * 6.0) * s * 1.0;
+  out[1] = r * drive->frequency;
+  out[2] = a * (drive->frequency * drive->frequency);
+}
+
+static double feedforward(const Drive* drive, double angle, double rate, double acc) {
+  double wn = drive->wn;
+  return angle + (2 * drive->zeta / wn) * rate + acc / (wn * wn);
+}
+
+static int read_network(const mjModel* m, int instance, Drive* drive) {
+  static const char* kNetworks[] = {"none", "paper", "mlp"};
+  drive->network = read_choice(m, instance, "network", kNetworks, 3, NET_NONE);
+  if (drive->network < 0) return -1;
+  if (drive->network == NET_NONE) {
+    static const char* keys[] = {"layers", "inputs", "scales", "outputs", "weights"};
+    for (int k = 0; k < 5; k++) {
+      const char* text = mj_getPluginConfig(m, instance, keys[k]);
+      if (text && text[0]) {
+        mju_warning("papilio.drive: config '%s' needs a network (config 'network' paper or"
+                    " mlp)", keys[k]);
+        return -1;
+      }
+    }
+    drive->nweight = 0;
+    return 0;
+  }
+  double sizes[MAX_LAYERS + 1];
+  int nsize;
+  if (drive->network == NET_PAPER) {
+    nsize = 3;
+    sizes[0] = 4; sizes[1] = 4; sizes[2] = 1;
+    drive->ninput = 4;
+    for (int i = 0; i < 4; i++) drive->input[i] = i;
+    drive->scale[IN_PITCH] = mjPI / 2;
+    drive->scale[IN_ALTITUDE] = 0.5;
+    drive->scale[IN_FLAP] = mjPI / 2;
+    drive->scale[IN_FLAP_STATE] = 1.0;
+    drive->noutput = 1;
+    drive->output[0] = OUT_FEATHERING;
+    for (int k = 0; k < 5; k++) {
+      static const char* keys[] = {"layers", "inputs", "scales", "outputs", "offset_range"};
+      const char* text = mj_getPluginConfig(m, instance, keys[k]);
+      if (text && text[0]) {
+        mju_warning("papilio.drive: config '%s' applies to network mlp; the paper's network"
+                    " is 4-4-1 with fixed inputs", keys[k]);
+        return -1;
+      }
+    }
+  } else {
+    nsize = parse_numbers(m, instance, "layers", sizes, MAX_LAYERS + 1);
+    if (nsize < 0) return -1;
+    if (nsize < 2) {
+      mju_warning("papilio.drive: config 'layers' must give the units of at least the input"
+                  " and the output layer");
+      return -1;
+    }
+    drive->ninput = read_names(m, instance, "inputs", kInputNames, NINPUT_KIND,
+                               drive->input, NINPUT_KIND);
+    if (drive->ninput < 0) return -1;
+    drive->noutput = read_names(m, instance, "outputs", kOutputNames, NOUTPUT_KIND,
+                                drive->output, NOUTPUT_KIND);
+    if (drive->noutput < 0) return -1;
+    if (drive->ninput != (int)sizes[0] || drive->noutput != (int)sizes[nsize - 1]) {
+      mju_warning("papilio.drive: config 'layers' must start with the number of 'inputs' (%d)"
+                  " and end with the number of 'outputs' (%d)", drive->ninput,
+                  drive->noutput);
+      return -1;
+    }
+    double scales[NINPUT_KIND];
+    int nscale = parse_numbers(m, instance, "scales", scales, NINPUT_KIND);
+    if (nscale < 0) return -1;
+    if (nscale != drive->ninput) {
+      mju_warning("papilio.drive: config 'scales' must hold one number per input (%d), got %d",
+                  drive->ninput, nscale);
+      return -1;
+    }
+    for (int i = 0; i < nscale; i++) {
+      if (!(scales[i] > 0)) {
+        mju_warning("papilio.drive: config 'scales' must be > 0");
+        return -1;
+      }
+      drive->scale[drive->input[i]] = scales[i];
+    }
+  }
+  drive->nlayer = nsize - 1;
+  drive->nweight = 0;
+  for (int l = 0; l < nsize; l++) {
+    if (sizes[l] != floor(sizes[l]) || sizes[l] < 1 || sizes[l] > MAX_UNITS) {
+      mju_warning("papilio.drive: config 'layers' must hold whole numbers from 1 to %d",
+                  MAX_UNITS);
+      return -1;
+    }
+    drive->sizes[l] = (int)sizes[l];
+    if (l > 0) drive->nweight += drive->sizes[l - 1] * drive->sizes[l] + drive->sizes[l];
+  }
+  // output ranges (low, nominal, high), as papilio.controllers
+  double offset[2] = {-20 * mjPI / 180, 20 * mjPI / 180}, amplitude[2] = {0.7, 1.1};
+  if (read_exact(m, instance, "offset_range", offset, 2, 0)) return -1;
+  if (read_exact(m, instance, "amplitude_range", amplitude, 2, 0)) return -1;
+  if (!(offset[0] < 0 && 0 < offset[1]) || !(0 < amplitude[0] && amplitude[0] < 1 &&
+                                             1 < amplitude[1])) {
+    mju_warning("papilio.drive: config 'offset_range' must be low < 0 < high and"
+                " 'amplitude_range' 0 < low < 1 < high");
+    return -1;
+  }
+  double ranges[NOUTPUT_KIND][3] = {{drive->feather_low, 0.0, drive->feather_high},
+                                    {offset[0], 0.0, offset[1]},
+                                    {amplitude[0], 1.0, amplitude[1]}};
+  drive->modulates = 0;
+  for (int o = 0; o < drive->noutput; o++) {
+    const double* r = ranges[drive->output[o]];
+    drive->low[o] = r[0];
+    drive->nominal[o] = r[1];
+    drive->high[o] = r[2];
+    drive->half[o] = (r[2] - r[0]) / 2;
+    drive->shift[o] = atanh((2 * r[1] - r[0] - r[2]) / (r[2] - r[0]));
+    drive->tanh_shift[o] = tanh(drive->shift[o]);
+    if (drive->output[o] != OUT_FEATHERING) drive->modulates = 1;
+  }
+  // the config's weights are checked here (reset copies them into the state)
+  const char* weights = mj_getPluginConfig(m, instance, "weights");
+  if (weights && weights[0]) {
+    double* buffer = malloc((drive->nweight + 1) * sizeof(double));
+    int got = buffer ? parse_numbers(m, instance, "weights", buffer, drive->nweight + 1) : -1;
+    free(buffer);
+    if (got < 0) return -1;
+    if (got != drive->nweight) {
+      mju_warning("papilio.drive: config 'weights' must hold %d numbers for this network,"
+                  " got %d", drive->nweight, got);
+      return -1;
+    }
+  }
+  return 0;
+}
+
+static Drive* drive_build(const mjModel* m, int instance) {
+  Drive* drive = calloc(1, sizeof(Drive));
+  if (!drive) return NULL;
+  if (m->opt.integrator == mjINT_RK4) {
+    mju_warning("papilio.drive: needs a one-stage integrator (Euler, implicit or"
+                " implicitfast): it sets each step's controls once, at the step's start");
+    goto fail;
+  }
+  if (read_actuators(m, instance, "flap", "flap_left flap_right", drive->flap_act) ||
+      read_actuators(m, instance, "feather", "feather_left feather_right",
+                     drive->feather_act)) {
+    goto fail;
+  }
+  int feather_joint = m->actuator_trnid[2 * drive->feather_act[0]];
+  drive->feather_low = m->jnt_range[2 * feather_joint];
+  drive->feather_high = m->jnt_range[2 * feather_joint + 1];
+  int acts[4] = {drive->flap_act[0], drive->flap_act[1], drive->feather_act[0],
+                 drive->feather_act[1]};
+  for (int i = 0; i < 4; i++) {
+    int joint = m->actuator_trnid[2 * acts[i]];
+    drive->act_qpos[i] = m->jnt_qposadr[joint];
+    drive->act_dof[i] = m->jnt_dofadr[joint];
+  }
+  const char* body = mj_getPluginConfig(m, instance, "body");
+  if (!body || !body[0]) body = "body";
+  drive->body = mj_name2id(m, mjOBJ_BODY, body);
+  if (drive->body < 0 || m->body_jntnum[drive->body] < 1 ||
+      m->jnt_type[m->body_jntadr[drive->body]] != mjJNT_FREE) {
+    mju_warning("papilio.drive: config 'body': '%s' is not a body with a free joint", body);
+    goto fail;
+  }
+  drive->qpos_free = m->jnt_qposadr[m->body_jntadr[drive->body]];
+  drive->dof_free = m->jnt_dofadr[m->body_jntadr[drive->body]];
+  mju_copy3(drive->ipos, m->body_ipos + 3 * drive->body);
+
+  const char* required[3] = {mj_getPluginConfig(m, instance, "keyframes"),
+                             mj_getPluginConfig(m, instance, "frequency"),
+                             mj_getPluginConfig(m, instance, "servo")};
+  if (!required[0] || !required[0][0] || !required[1] || !required[1][0] || !required[2] ||
+      !required[2][0]) {
+    mju_warning("papilio.drive: config 'keyframes', 'frequency' and 'servo' are required");
+    goto fail;
+  }
+  if (read_curve(m, instance, drive)) goto fail;
+  double frequency, servo[2];
+  if (read_exact(m, instance, "frequency", &frequency, 1, 1) ||
+      read_exact(m, instance, "servo", servo, 2, 1)) {
+    goto fail;
+  }
+  if (!(frequency > 0) || !(servo[0] > 0) || !(servo[1] > 0)) {
+    mju_warning("papilio.drive: config 'frequency' and 'servo' (wn zeta) must be > 0");
+    goto fail;
+  }
+  drive->frequency = frequency;
+  drive->wn = servo[0];
+  drive->zeta = servo[1];
+
+  drive->dt = m->opt.timestep;
+  double period = 1e-3;
+  if (read_exact(m, instance, "control_period", &period, 1, 0)) goto fail;
+  double steps = round(period / drive->dt);
+  if (steps < 1 || fabs(steps * drive->dt - period) > 1e-6 * period) {
+    mju_warning("papilio.drive: config 'control_period' (%g s) must be a whole multiple of"
+                " the time step (%g s)", period, drive->dt);
+    goto fail;
+  }
+  drive->control_steps = (int)steps;
+  if (read_network(m, instance, drive)) goto fail;
+
+  drive->altitude_limit = 0.5;
+  drive->divergence_speed = 100;
+  drive->level_band = 0.05;
+  drive->altitude_tolerance = 0.05;
+  if (read_exact(m, instance, "altitude_limit", &drive->altitude_limit, 1, 0) ||
+      read_exact(m, instance, "divergence_speed", &drive->divergence_speed, 1, 0) ||
+      read_exact(m, instance, "level_band", &drive->level_band, 1, 0) ||
+      read_exact(m, instance, "altitude_tolerance", &drive->altitude_tolerance, 1, 0)) {
+    goto fail;
+  }
+  if (!(drive->altitude_limit > 0 && drive->divergence_speed > 0 && drive->level_band > 0 &&
+        drive->altitude_tolerance > 0)) {
+    mju_warning("papilio.drive: config 'altitude_limit', 'divergence_speed', 'level_band' and"
+                " 'altitude_tolerance' must be > 0");
+    goto fail;
+  }
+  static const char* kFitness[] = {"none", "literal", "corrected", "cruise"};
+  drive->fitness = read_choice(m, instance, "fitness", kFitness, 4, FIT_NONE);
+  if (drive->fitness < 0) goto fail;
+  return drive;
+
+fail:
+  drive_free(drive);
+  return NULL;
+}
+
+// ---------------------------------------------------------------- the flight
+
+// Centre of mass of the body (world) from its free joint's pose.
+static void body_com(const Drive* drive, const mjtNum* qpos, double com[3]) {
+  double arm[3];
+  mju_rotVecQuat(arm, drive->ipos, qpos + drive->qpos_free + 3);
+  for (int i = 0; i < 3; i++) com[i] = qpos[drive->qpos_free + i] + arm[i];
+}
+
+// Nose-up pitch: the elevation of the body's x axis (papilio.simulation.body_pitch).
+static double body_pitch(const mjtNum* quat) {
+  double w = quat[0], x = quat[1], y = quat[2], z = quat[3];
+  double nx = 1 - 2 * (y * y + z * z), ny = 2 * (x * y + w * z), nz = 2 * (x * z - w * y);
+  return atan2(nz, hypot(nx, ny));
+}
+
+// Run the network on the data's state; store its outputs in state.
+static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtNum* state,
+                    double time) {
+  Drive* drive = (Drive*)drive0;  // scratch only
+  const mjtNum* qpos = d->qpos;
+  const mjtNum* qvel = d->qvel;
+  double feathering = 0.0, amplitude = 1.0, offset = 0.0;
+  if (drive->network != NET_NONE) {
+    double com[3];
+    body_com(drive, qpos, com);
+    double value[NINPUT_KIND];
+    value[IN_PITCH] = body_pitch(qpos + drive->qpos_free + 3);
+    value[IN_ALTITUDE] = com[2] - state[STATE_COM0 + 2];
+    value[IN_FLAP] = qpos[drive->act_qpos[0]];
+    double curve[3];
+    curve_at(drive, time, curve);
+    value[IN_FLAP_STATE] = curve[1] > 0 ? 1.0 : -1.0;
+    // the centre of mass's velocity v + R (w x ipos); w in the body frame
+    const mjtNum* v = qvel + drive->dof_free;
+    double arm[3], moved[3];
+    mju_cross(arm, v + 3, drive->ipos);
+    mju_rotVecQuat(moved, arm, qpos + drive->qpos_free + 3);
+    value[IN_FORWARD] = v[0] + moved[0];
+    value[IN_VERTICAL] = v[2] + moved[2];
+    value[IN_PITCH_RATE] = -v[4];  // body y points left: nose up is negative about it
+
+    double* in = drive->scratch[0];
+    double* out = drive->scratch[1];
+    for (int i = 0; i < drive->ninput; i++) {
+      in[i] = value[drive->input[i]] / drive->scale[drive->input[i]];
+    }
+    const mjtNum* w = state + STATE_WEIGHTS;
+    for (int l = 0; l < drive->nlayer; l++) {
+      int nin = drive->sizes[l], nout = drive->sizes[l + 1];
+      const mjtNum* bias = w + nin * nout;
+      for (int i = 0; i < nout; i++) {
+        double sum = 0.0;
+        for (int j = 0; j < nin; j++) sum += w[nin * i + j] * in[j];
+        sum += bias[i];
+        out[i] = l + 1 < drive->nlayer ? tanh(sum) : sum;
+      }
+      w = bias + nout;
+      double* swap = in;
+      in = out;
+      out = swap;
+    }
+    for (int o = 0; o < drive->noutput; o++) {
+      double y;
+      if (drive->network == NET_PAPER) {
+        y = drive->low[o] + (drive->high[o] - drive->low[o]) * 0.5 * (1.0 + tanh(in[o]));
+      } else {
+        y = drive->nominal[o] + drive->half[o] * (tanh(in[o] + drive->shift[o])
+                                                  - drive->tanh_shift[o]);
+        y = fmin(fmax(y, drive->low[o]), drive->high[o]);
+      }
+      if (drive->output[o] == OUT_FEATHERING) feathering = y;
+      if (drive->output[o] == OUT_OFFSET) offset = y;
+      if (drive->output[o] == OUT_AMPLITUDE) amplitude = y;
+    }
+  }
+  state[STATE_FEATHER] = fmin(fmax(feathering, drive->feather_low), drive->feather_high);
+  // the stroke kept inside the flapping joint (papilio.simulation._FlapModulation)
+  amplitude = fmin(fmax(amplitude, 0.0), drive->amplitude_max);
+  double reach = amplitude * drive->half_stroke;
+  offset = fmin(fmax(offset, drive->flap_low - drive->centre + reach),
+                drive->flap_high - drive->centre - reach);
+  state[STATE_AMPLITUDE] = state[STATE_AMPLITUDE + 1];
+  state[STATE_AMPLITUDE + 1] = amplitude;
+  state[STATE_OFFSET] = state[STATE_OFFSET + 1];
+  state[STATE_OFFSET + 1] = offset;
+}
+
+static void drive_start(const mjModel* m, const mjData* d, const Drive* drive,
+                        mjtNum* state) {
+  for (int i = 0; i < STATE_WEIGHTS; i++) state[i] = 0;
+  body_com(drive, d->qpos, state + STATE_COM0);
+  state[STATE_FINAL_PITCH] = body_pitch(d->qpos + drive->qpos_free + 3);
+  state[STATE_AMPLITUDE] = state[STATE_AMPLITUDE + 1] = 1.0;
+  state[STATE_LAST_CONTROL] = -1;
+  state[STATE_STARTED] = 1;
+}
+
+// Before the actuators: the servo commands of the step that starts now.
+static void drive_compute(const mjModel* m, mjData* d, int instance, int capability_bit) {
+  const Drive* drive = (const Drive*)d->plugin_data[instance];
+  if (!drive) return;
+  mjtNum* state = d->plugin_state + m->plugin_stateadr[instance];
+  double step = round(d->time / drive->dt);
+  if (step == 0 || !state[STATE_STARTED]) drive_start(m, d, drive, state);
+  int within = (int)fmod(step, drive->control_steps);
+  if (within == 0 && step != state[STATE_LAST_CONTROL]) {
+    control(m, d, drive, state, step * drive->dt);
+    state[STATE_LAST_CONTROL] = step;
+  }
+  double time = step * drive->dt, curve[3];
+  curve_at(drive, time, curve);
+  double flap;
+  if (!drive->modulates) {
+    flap = feedforward(drive, curve[0], curve[1], curve[2]);
+  } else {  // the ramp of papilio.simulation._FlapModulation.commands
+    double ramp = within / (double)drive->control_steps;
+    double period = drive->control_steps * drive->dt;
+    double a0 = state[STATE_AMPLITUDE], a1 = state[STATE_AMPLITUDE + 1];
+    double d0 = state[STATE_OFFSET], d1 = state[STATE_OFFSET + 1];
+    double a = a0 + (a1 - a0) * ramp, offset = d0 + (d1 - d0) * ramp;
+    double a_rate = (a1 - a0) / period, d_rate = (d1 - d0) / period;
+    double angle = curve[0], rate = curve[1], acc = curve[2];
+    double target = angle + (a - 1.0) * (angle - drive->centre) + offset;
+    double target_rate = rate + (a - 1.0) * rate + a_rate * (angle - drive->centre) + d_rate;
+    double target_acc = acc + (a - 1.0) * acc + 2 * a_rate * rate;
+    flap = feedforward(drive, target, target_rate, target_acc);
+  }
+  d->ctrl[drive->flap_act[0]] = d->ctrl[drive->flap_act[1]] = flap;
+  d->ctrl[drive->feather_act[0]] = d->ctrl[drive->feather_act[1]] = state[STATE_FEATHER];
+}
+
+// After the step: check the new state and add the step to the sums.
+static void drive_advance(const mjModel* m, mjData* d, int instance) {
+  const Drive* drive = (const Drive*)d->plugin_data[instance];
+  if (!drive) return;
+  mjtNum* state = d->plugin_state + m->plugin_stateadr[instance];
+  double step = round(d->time / drive->dt);
+  if (state[STATE_STATUS] != FLYING || !state[STATE_STARTED] ||
+      step <= state[STATE_LAST_STEP]) {
+    return;
+  }
+  state[STATE_LAST_STEP] = step;
+  for (int i = 0; i < m->nq; i++) {
+    if (!isfinite(d->qpos[i])) { state[STATE_STATUS] = NON_FINITE; break; }
+  }
+  for (int i = 0; i < m->nv && state[STATE_STATUS] == FLYING; i++) {
+    if (!isfinite(d->qvel[i])) state[STATE_STATUS] = NON_FINITE;
+  }
+  const mjtNum* v = d->qvel + drive->dof_free;
+  if (state[STATE_STATUS] == FLYING &&
+      v[0] * v[0] + v[1] * v[1] + v[2] * v[2] >
+          drive->divergence_speed * drive->divergence_speed) {
+    state[STATE_STATUS] = TOO_FAST;
+  }
+  if (state[STATE_STATUS] != FLYING) {
+    state[STATE_STEPS] = step - 1;  // the step that failed does not count
+    return;
+  }
+  double com[3];
+  body_com(drive, d->qpos, com);
+  double x = com[0] - state[STATE_COM0], y = com[2] - state[STATE_COM0 + 2];
+  double term = 0.0;
+  if (drive->fitness == FIT_LITERAL || drive->fitness == FIT_CORRECTED) {
+    double factor = drive->fitness == FIT_LITERAL ? fabs(1.0 - y) : 1.0 - fabs(y);
+    double h = fabs(y) <= drive->level_band ? x : factor * x;
+    term = (fabs(y) <= drive->altitude_limit ? h : 0.0) * (drive->dt / PAPER_DT);
+  } else if (drive->fitness == FIT_CRUISE) {
+    term = fabs(y) <= drive->altitude_tolerance ? drive->dt : 0.0;
+  }
+  state[STATE_SCORE] += term;
+  // the servos' work over the step (papilio.simulation.servo_power)
+  int acts[4] = {drive->flap_act[0], drive->flap_act[1], drive->feather_act[0],
+                 drive->feather_act[1]};
+  double positive = 0.0, net = 0.0;
+  for (int i = 0; i < 4; i++) {
+    double velocity = d->qvel[drive->act_dof[i]];
+    double power = (m->actuator_gear[6 * acts[i]] * d->actuator_force[acts[i]]
+                    - m->dof_damping[drive->act_dof[i]] * velocity) * velocity;
+    positive += power > 0 ? power : 0.0;
+    net += power;
+  }
+  state[STATE_POSITIVE_WORK] += positive * drive->dt;
+  state[STATE_NET_WORK] += net * drive->dt;
+  for (int i = 0; i < 3; i++) state[STATE_FINAL_COM + i] = com[i] - state[STATE_COM0 + i];
+  state[STATE_FINAL_PITCH] = body_pitch(d->qpos + drive->qpos_free + 3);
+  state[STATE_STEPS] = step;
+  if (fabs(y) > drive->altitude_limit) state[STATE_STATUS] = LEFT_BAND;
+}
+
+// ---------------------------------------------------------------- plugin
+
+// The state's size from the config alone (the model's other arrays are not
+// filled yet when MuJoCo asks); init checks the config in full.
+static int drive_nstate(const mjModel* m, int instance) {
+  const char* network = mj_getPluginConfig(m, instance, "network");
+  if (!network || strcmp(network, "paper") == 0) {
+    return STATE_WEIGHTS + (network ? 25 : 0);
+  }
+  double sizes[MAX_LAYERS + 1];
+  int n = parse_numbers(m, instance, "layers", sizes, MAX_LAYERS + 1), nweight = 0;
+  for (int l = 1; l < n; l++) {
+    if (sizes[l - 1] >= 1 && sizes[l] >= 1 && sizes[l - 1] <= MAX_UNITS &&
+        sizes[l] <= MAX_UNITS) {
+      nweight += (int)sizes[l - 1] * (int)sizes[l] + (int)sizes[l];
+    }
+  }
+  return STATE_WEIGHTS + nweight;
+}
+
+static int drive_init(const mjModel* m, mjData* d, int instance) {
+  Drive* drive = drive_build(m, instance);
+  if (!drive) return -1;
+  d->plugin_data[instance] = (uintptr_t)drive;
+  return 0;
+}
+
+static void drive_destroy(mjData* d, int instance) {
+  drive_free((Drive*)d->plugin_data[instance]);
+  d->plugin_data[instance] = 0;
+}
+
+// Not started, and the config's weights (zeros without them) in the state.
+static void drive_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_data,
+                        int instance) {
+  int n = m->plugin_statenum[instance];
+  for (int i = 0; i < n; i++) plugin_state[i] = 0;
+  if (n > STATE_WEIGHTS && mj_getPluginConfig(m, instance, "weights")) {
+    parse_numbers(m, instance, "weights", plugin_state + STATE_WEIGHTS, n - STATE_WEIGHTS);
+  }
+}
+
+mjPLUGIN_LIB_INIT(papilio_drive) {
+  mjpPlugin plugin;
+  mjp_defaultPlugin(&plugin);
+  plugin.name = "papilio.drive";
+  plugin.capabilityflags |= mjPLUGIN_PASSIVE;
+  plugin.nattribute = sizeof(kAttributes) / sizeof(kAttributes[0]);
+  plugin.attributes = kAttributes;
+  plugin.nstate = drive_nstate;
+  plugin.init = drive_init;
+  plugin.destroy = drive_destroy;
+  plugin.reset = drive_reset;
+  plugin.compute = drive_compute;
+  plugin.advance = drive_advance;
+  mjp_registerPlugin(&plugin);
+}
+
+// ---------------------------------------------------------------- exports
+
+// The flapping curve of a papilio.drive instance at time: angle, rate,
+// acceleration and the servo's feed-forward command. Returns 0, or -1 if the
+// instance is not papilio.drive.
+PAPILIO_EXPORT int papilio_drive_curve(const mjModel* m, const mjData* d, int instance,
+                                       double time, double out[4]) {
+  if (instance < 0 || instance >= m->nplugin) return -1;
+  const mjpPlugin* plugin = mjp_getPluginAtSlot(m->plugin[instance]);
+  if (!plugin || strcmp(plugin->name, "papilio.drive") != 0) return -1;
+  const Drive* drive = (const Drive*)d->plugin_data[instance];
+  if (!drive) return -1;
+  curve_at(drive, time, out);
+  out[3] = feedforward(drive, out[0], out[1], out[2]);
+  return 0;
+}
+
+// Offset of the weights in a papilio.drive instance's plugin_state.
+PAPILIO_EXPORT int papilio_drive_weights_offset(void) { return STATE_WEIGHTS; }

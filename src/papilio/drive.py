@@ -1,0 +1,313 @@
+"""The Python face of the ``papilio.drive`` plugin: the wing drive and network in C.
+
+``papilio.drive`` (``csrc/drive_plugin.c``) sets the butterfly's four servo
+commands at every step from the flapping curve and the feathering network, and
+keeps the flight's end and sums in ``plugin_state``, so that a model with it
+flaps and flies with its network in MuJoCo's viewer, in ``mujoco.rollout`` or
+in any C host, and a whole flight runs with no Python between its first and
+last step. This module writes the plugin's config from papilio's parameters
+(with_drive) and reads its state (read_state).
+
+The Python path (papilio.simulation with papilio.controllers) stays the
+reference and the place for experiments; the plugin is the fast path, held to
+it by the tests: the flapping commands bit for bit, the network's outputs to
+rounding (1e-12 rad).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+from mujoco import batch as mjbatch
+import numpy as np
+
+from papilio import _native, controllers, fitness, flapping, model, simulation
+
+PLUGIN_NAME = "papilio.drive"
+INSTANCE = "drive"
+START_KEY = "start"
+"""The keyframe of a flight's start in a standalone model."""
+
+# plugin_state offsets (csrc/drive_plugin.c, STATE_*)
+STATUS, STEPS, SCORE, POSITIVE_WORK, NET_WORK = 0, 1, 2, 3, 4
+COM0 = slice(5, 8)
+FINAL_COM = slice(8, 11)
+FINAL_PITCH, FEATHER = 11, 12
+AMPLITUDE, OFFSET = slice(13, 15), slice(15, 17)
+WEIGHTS = 20
+"""Where the network's weights start in the instance's plugin_state."""
+STATUS_REASONS = {0: (simulation.TIME, ""), 1: (simulation.ALTITUDE, ""),
+                  2: (simulation.NUMERICAL, "non-finite state"),
+                  3: (simulation.NUMERICAL, "body speed above the divergence speed")}
+"""Termination reason and failure text of each status value."""
+FITNESS_NAMES = ("none", *fitness.FITNESSES)
+
+
+class DriveError(ValueError):
+    """The drive cannot be configured as asked; the message names the field."""
+
+
+def _numbers(values) -> str:
+    return " ".join(repr(float(v)) for v in np.ravel(values))
+
+
+def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve,
+                  flight: simulation.FlightParams,
+                  controller: controllers.ControllerParams | None = None,
+                  weights: np.ndarray | None = None, fitness_name: str = "none",
+                  cruise: fitness.CruiseParams | None = None) -> dict[str, str]:
+    """The papilio.drive config of a butterfly flying curve with flight's
+    control period and limits, with controller's network and weights (None:
+    feathering held at 0), keeping the sums of fitness_name."""
+    if fitness_name not in FITNESS_NAMES:
+        raise DriveError(f"unknown fitness {fitness_name!r}; choose one of:"
+                         f" {', '.join(FITNESS_NAMES)}")
+    servo = butterfly.servo
+    config = {
+        "keyframes": _numbers(np.column_stack([curve.phase, curve.angle_rad])),
+        "frequency": repr(float(curve.frequency_hz)),
+        "servo": _numbers([servo.natural_frequency_rad_s, servo.damping_ratio]),
+        "body": model.BODY,
+        "flap": " ".join(model.FLAP_JOINTS),
+        "feather": " ".join(model.FEATHER_JOINTS),
+        "control_period": repr(float(flight.control_dt_s)),
+        "altitude_limit": repr(float(flight.altitude_limit_m)),
+        "divergence_speed": repr(float(flight.divergence_speed_m_s)),
+        "fitness": fitness_name,
+    }
+    if fitness_name in fitness.VARIANTS:
+        config["level_band"] = repr(fitness.Eq5().level_band_m)
+    if fitness_name == "cruise":
+        config["altitude_tolerance"] = repr(float((cruise or fitness.CruiseParams())
+                                                  .altitude_tolerance_m))
+    if controller is None:
+        return config
+    controller.validate()
+    config["network"] = controller.kind
+    if controller.kind == "mlp":
+        config["layers"] = " ".join(str(n) for n in controller.layer_sizes)
+        config["inputs"] = " ".join(controller.inputs)
+        config["scales"] = _numbers([controllers.INPUTS[name].scale
+                                     for name in controller.inputs])
+        config["outputs"] = " ".join(controller.outputs)
+        config["offset_range"] = _numbers(controller.flap_offset_range_rad)
+        config["amplitude_range"] = _numbers(controller.flap_amplitude_range)
+    if weights is not None:
+        weights = np.asarray(weights, dtype=float)
+        if weights.ndim != 1 or len(weights) != controller.nweight:
+            raise DriveError(f"weights: the {controller.describe()} needs"
+                             f" {controller.nweight} numbers, got {weights.size}")
+        if not np.all(np.isfinite(weights)):
+            raise DriveError("weights must be finite")
+        config["weights"] = _numbers(weights)
+    return config
+
+
+def with_drive(butterfly: model.ButterflyModel, config: dict[str, str],
+               start: tuple[np.ndarray, np.ndarray] | None = None) -> model.ButterflyModel:
+    """The butterfly with a papilio.drive instance of config, recompiled; with
+    start, (qpos, qvel) of a flight's start as the keyframe 'start'."""
+    spec = butterfly.spec.copy()
+    spec.activate_plugin(PLUGIN_NAME)
+    spec.add_plugin(name=INSTANCE, plugin_name=PLUGIN_NAME, active=True).config = config
+    if start is not None:
+        spec.add_key(name=START_KEY, time=0.0, qpos=list(start[0]), qvel=list(start[1]))
+    try:
+        compiled = spec.compile()
+    except ValueError as error:
+        raise DriveError(f"papilio.drive refused its config: {error}") from None
+    return dataclasses.replace(butterfly, spec=spec, model=compiled)
+
+
+def standalone(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve,
+               run_config, weights: np.ndarray | None = None) -> model.ButterflyModel:
+    """The butterfly of a run config that flies on its own in any MuJoCo host:
+    the drive with the config's network and weights (None: flapping only), the
+    run's fitness summed (optimize.fitness, with weights), and the flight's
+    start as keyframe 'start'."""
+    controller = run_config.controller if weights is not None else None
+    fitness_name = run_config.optimize.fitness if weights is not None else "none"
+    config = plugin_config(butterfly, curve, run_config.flight, controller, weights,
+                           fitness_name, run_config.cruise)
+    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    return with_drive(butterfly, config, (flights.initial_qpos(), flights.initial_qvel()))
+
+
+def instance(model_: mujoco.MjModel) -> int:
+    """The index of the model's papilio.drive instance; raises if it has none."""
+    i = mujoco.mj_name2id(model_, mujoco.mjtObj.mjOBJ_PLUGIN, INSTANCE)
+    if i >= 0:
+        return i
+    raise DriveError("the model has no papilio.drive instance (build it with with_drive)")
+
+
+def state_slice(model_: mujoco.MjModel) -> slice:
+    """The drive's part of plugin_state."""
+    i = instance(model_)
+    start = int(model_.plugin_stateadr[i])
+    return slice(start, start + int(model_.plugin_statenum[i]))
+
+
+def curve_commands(model_: mujoco.MjModel, data: mujoco.MjData, time_s: np.ndarray
+                   ) -> np.ndarray:
+    """(k, 4) the plugin's flapping angle (rad), rate (rad/s), acceleration
+    (rad/s^2) and feed-forward servo command (rad) at times time_s, unmodulated."""
+    lib, index = _native.library(), instance(model_)
+    out = np.empty((len(time_s), 4))
+    for row, time in zip(out, np.asarray(time_s, dtype=float)):
+        if lib.papilio_drive_curve(model_._address, data._address, index, float(time),
+                                   row.ctypes.data) != 0:
+            raise DriveError("the model's drive instance has no data (make an MjData first)")
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class DriveState:
+    """A flight's end and sums as the plugin kept them, (n,) arrays."""
+
+    status: np.ndarray
+    steps: np.ndarray
+    score: np.ndarray
+    positive_work_j: np.ndarray
+    net_work_j: np.ndarray
+    final_com_m: np.ndarray
+    """(n, 3) centre of mass at the last counted step, relative to the start, m."""
+    final_pitch_rad: np.ndarray
+
+
+def read_state(state: np.ndarray) -> DriveState:
+    """The DriveState of (n, nstate) rows of the drive's plugin_state."""
+    state = np.atleast_2d(state)
+    return DriveState(status=state[:, STATUS].astype(int), steps=state[:, STEPS].astype(np.int64),
+                      score=state[:, SCORE].copy(),
+                      positive_work_j=state[:, POSITIVE_WORK].copy(),
+                      net_work_j=state[:, NET_WORK].copy(),
+                      final_com_m=state[:, FINAL_COM].copy(),
+                      final_pitch_rad=state[:, FINAL_PITCH].copy())
+
+
+def reason(status: int) -> tuple[str, str]:
+    """(terminated, failure) of a status value."""
+    return STATUS_REASONS[int(status)]
+
+
+def check_weights_fit(nweight_state: int, nweight: int) -> None:
+    """Raise DriveError unless the state holds nweight weights."""
+    if nweight_state != nweight:
+        raise DriveError(f"the model's papilio.drive holds {nweight_state} weights; the"
+                         f" network needs {nweight}")
+
+
+MAX_CHUNK_S = 0.1
+"""Physics time between looks at which flights have ended, s: a flight that
+ends runs on at most this long (the plugin holds its sums)."""
+
+
+def chunk_steps(flight: simulation.FlightParams) -> int:
+    """Steps per Batch call: MAX_CHUNK_S, at least one step."""
+    return max(1, int(math.floor(MAX_CHUNK_S / flight.dt_s + 1e-9)))
+
+
+class CompiledFlights:
+    """Batches of flights whose drive and network run in papilio.drive.
+
+    The fast path of simulation.Flights.run for flights whose end is all that
+    counts (an optimisation's): the record it returns holds no samples, only
+    each flight's final state, steps, score, termination and servo work. The
+    flights go a Batch call of MAX_CHUNK_S at a time, with no Python in
+    between; those that ended are left out of the next call.
+
+    Args:
+      flights: the Python path's Flights (model, curve, parameters and start).
+      controller: the network, or None to hold the feathering at 0.
+      fitness_name: whose per-step terms the plugin sums into record.score
+        ('none', or one of papilio.fitness.FITNESSES).
+      cruise: the cruise fitness's parameters (its altitude tolerance).
+      nthread: Batch threads including the caller's (0: one per CPU).
+    """
+
+    def __init__(self, flights: simulation.Flights,
+                 controller: controllers.ControllerParams | None = None,
+                 fitness_name: str = "none", cruise: fitness.CruiseParams | None = None,
+                 nthread: int = 0):
+        self.flights = flights
+        self.controller = controller
+        self.nthread = nthread
+        config = plugin_config(flights.butterfly, flights.curve, flights.params, controller,
+                               fitness_name=fitness_name, cruise=cruise)
+        self.butterfly = with_drive(flights.butterfly, config)
+        self._state = state_slice(self.butterfly.model)
+        self.nweight = controller.nweight if controller is not None else 0
+        check_weights_fit(self._state.stop - self._state.start - WEIGHTS, self.nweight)
+
+    def run(self, weights: np.ndarray | None = None, n: int | None = None,
+            progress=None) -> simulation.FlightRecord:
+        """Fly one flight per row of weights (n flights without a network).
+
+        Returns:
+          a FlightRecord without samples: final_com_m, final_pitch_rad, steps,
+          score, terminated, failure, and the servos' work.
+        """
+        p, model_ = self.flights.params, self.butterfly.model
+        if self.nweight:
+            weights = controllers._weight_rows(weights, self.nweight,
+                                               f"the {self.controller.describe()}")
+            n = len(weights)
+        elif n is None:
+            raise DriveError("give n, the number of flights, for a drive without a network")
+        sim = mjbatch.Batch(model_, nsim=n, nthread=self.nthread)
+        sim.reset()
+        sim.bind("qpos")[:] = self.flights.initial_qpos()
+        sim.bind("qvel")[:] = self.flights.initial_qvel()
+        plugin_state = sim.bind("plugin_state")
+        if self.nweight:
+            plugin_state[:, self._state.start + WEIGHTS:self._state.stop] = weights
+        sim.forward()
+        warnings = sim.warning[:, :, 1]
+        terminated, failure = [simulation.TIME] * n, [""] * n
+        active, step, nstep, chunk = np.arange(n), 0, p.nstep, chunk_steps(p)
+        while step < nstep and len(active):
+            k = min(chunk, nstep - step)
+            before = warnings[active].sum(axis=1)
+            failed = {}
+            try:
+                sim.step(ids=active, nstep=k)
+            except mjbatch.SimulationError as error:
+                failed = {int(i): sim.error(int(i)) for i in error.ids}
+            step += k
+            status = plugin_state[active, self._state.start + STATUS]
+            warned = warnings[active].sum(axis=1) > before
+            ended = (status != 0) | warned
+            for i in np.flatnonzero(warned & (status == 0)):
+                terminated[active[i]] = simulation.NUMERICAL
+                failure[active[i]] = "MuJoCo warning"
+            for flight, message in failed.items():
+                ended[np.flatnonzero(active == flight)] = True
+                terminated[flight] = simulation.NUMERICAL
+                failure[flight] = f"MuJoCo error: {message}"
+            active = active[~ended]
+            if progress:
+                progress(step, nstep)
+        end = read_state(plugin_state[:, self._state])
+        for flight in range(n):
+            if end.status[flight]:
+                terminated[flight], failure[flight] = reason(end.status[flight])
+        return _record(end, terminated, failure, p.dt_s, model_.nq)
+
+
+def _record(end: DriveState, terminated: list[str], failure: list[str], dt_s: float,
+            nq: int) -> simulation.FlightRecord:
+    """A FlightRecord without samples from the plugin's end state."""
+    n = len(end.steps)
+    empty = np.empty((n, 0))
+    return simulation.FlightRecord(
+        time_s=np.empty(0), qpos=np.empty((n, 0, nq)), com_m=np.empty((n, 0, 3)),
+        velocity_m_s=np.empty((n, 0, 3)), pitch_rad=empty, flap_rad=np.empty((n, 0, 2)),
+        feather_rad=np.empty((n, 0, 2)), flap_target_rad=np.empty(0),
+        feather_target_rad=empty, aero_force_n=np.empty((n, 0, 3)),
+        final_com_m=end.final_com_m, final_pitch_rad=end.final_pitch_rad,
+        steps=end.steps, score=end.score, terminated=terminated, failure=failure,
+        dt_s=dt_s, flap_amplitude=empty, flap_offset_rad=empty,
+        positive_work_j=end.positive_work_j, net_work_j=end.net_work_j)

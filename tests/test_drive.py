@@ -1,0 +1,242 @@
+"""papilio.drive, the compiled wing drive and network, against the Python path."""
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from papilio import (_native, config, controllers, drive, evaluation, experiments, fitness,
+                     flapping, model, networks, simulation)
+
+SHORT = simulation.FlightParams(duration_s=0.3)
+
+
+def _python_and_compiled(run_config, weights=None, fitness_name="literal", n=1):
+    butterfly, curve = experiments.build(run_config)
+    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    score = fitness.make(fitness_name, run_config.flight, run_config.cruise,
+                         run_config.butterfly.total_mass_kg)
+    network = None
+    if weights is not None:
+        n = len(weights)
+        network = controllers.make(run_config.controller, weights,
+                                   butterfly.butterfly.feather_range_rad)
+    python = flights.run(n, network, score=score, sink=simulation.DISCARD, power=True)
+    compiled = drive.CompiledFlights(flights, run_config.controller if weights is not None
+                                     else None, fitness_name, run_config.cruise, nthread=1)
+    return python, compiled.run(weights, n=n)
+
+
+def _cruise():
+    folder = networks.resolve("cruise")
+    weights = np.array(json.loads((folder / "best_weights.json").read_text())["weights"])
+    return config.load(folder / "config.toml"), weights
+
+
+def test_the_weights_offset_is_the_one_python_reads():
+    assert _native.library().papilio_drive_weights_offset() == drive.WEIGHTS
+
+
+@pytest.mark.parametrize("keyframes", ["flapping_ooe2009.csv", "flapping_swallowtail.csv"])
+def test_flapping_commands_have_the_python_paths_bits(butterfly, keyframes):
+    curve = flapping.FlappingCurve.from_csv(keyframes, 10.0)
+    flight = simulation.FlightParams()
+    compiled = drive.with_drive(butterfly, drive.plugin_config(butterfly, curve, flight))
+    data = mujoco.MjData(compiled.model)
+    time = np.arange(0, 2500) * flight.dt_s  # two wingbeats and a bit, every step
+    got = drive.curve_commands(compiled.model, data, time)
+    angle, rate, acceleration = curve.angle(time), curve.rate(time), curve.acceleration(time)
+    np.testing.assert_array_equal(got[:, 0], angle)
+    np.testing.assert_array_equal(got[:, 1], rate)
+    np.testing.assert_array_equal(got[:, 2], acceleration)
+    np.testing.assert_array_equal(got[:, 3], butterfly.servo.feedforward(angle, rate,
+                                                                         acceleration))
+
+
+def test_a_flapping_only_flight_is_bit_identical():
+    run_config = config.from_dict({"flight": {"duration_s": 1.0}})
+    python, compiled = _python_and_compiled(run_config)
+    np.testing.assert_array_equal(compiled.final_com_m, python.final_com_m)
+    np.testing.assert_array_equal(compiled.final_pitch_rad, python.final_pitch_rad)
+    assert compiled.steps.tolist() == python.steps.tolist() == [12000]
+    assert compiled.terminated == python.terminated == ["time"]
+    # the sums only in their order of addition
+    np.testing.assert_allclose(compiled.score, python.score, rtol=1e-12)
+    np.testing.assert_allclose(compiled.positive_work_j, python.positive_work_j, rtol=1e-12)
+    np.testing.assert_allclose(compiled.net_work_j, python.net_work_j, rtol=1e-12)
+
+
+def test_the_papers_network_flies_as_in_python():
+    run_config = dataclasses.replace(config.from_dict({}), flight=SHORT)
+    weights = np.random.default_rng(3).uniform(-2, 2, (3, 25))
+    python, compiled = _python_and_compiled(run_config, weights)
+    # the network's sums and tanh differ from numpy's in the last bits
+    np.testing.assert_allclose(compiled.final_com_m, python.final_com_m, atol=1e-9)
+    assert compiled.steps.tolist() == python.steps.tolist()
+    np.testing.assert_allclose(compiled.score, python.score, rtol=1e-9)
+
+
+def test_the_cruise_network_flies_ten_seconds_as_in_python():
+    run_config, weights = _cruise()
+    python, compiled = _python_and_compiled(run_config, weights[None], "cruise")
+    assert compiled.terminated == python.terminated == ["time"]
+    np.testing.assert_allclose(compiled.final_com_m, python.final_com_m, atol=1e-9)
+    score = fitness.make("cruise", run_config.flight, run_config.cruise,
+                         run_config.butterfly.total_mass_kg)
+    np.testing.assert_allclose(score.flight_fitness(compiled), score.flight_fitness(python),
+                               rtol=1e-9)
+
+
+def test_network_outputs_match_the_controller_on_the_same_state():
+    run_config, weights = _cruise()
+    butterfly, curve = experiments.build(run_config)
+    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    compiled = drive.CompiledFlights(flights, run_config.controller, "none")
+    m = compiled.butterfly.model
+    data = mujoco.MjData(m)
+    state = drive.state_slice(m)
+    rng = np.random.default_rng(0)
+    network = controllers.make(run_config.controller, weights,
+                               butterfly.butterfly.feather_range_rad)
+    for trial in range(20):
+        qpos, qvel = flights.initial_qpos(), flights.initial_qvel()
+        qpos[3:7] = rng.normal(size=4)
+        qpos[3:7] /= np.linalg.norm(qpos[3:7])
+        qpos[2] += rng.uniform(-0.2, 0.2)
+        qvel[:6] = rng.normal(size=6)
+        step = 12 * (trial + 1)  # a control step
+        data.qpos[:], data.qvel[:], data.time = qpos, qvel, step * run_config.flight.dt_s
+        row = data.plugin_state[state]
+        row[:] = 0
+        row[drive.WEIGHTS:] = weights
+        row[drive.COM0] = flights._com(flights.initial_qpos())
+        row[19] = 1  # started
+        row[17] = -1
+        mujoco.mj_forward(m, data)
+        altitude = flights._com(qpos)[2] - flights._com(flights.initial_qpos())[2]
+        forward, vertical = flights._com_velocity_xz(qpos[None], qvel[None])
+        expected = network(controllers.Observation(
+            time_s=step * run_config.flight.dt_s, flight=np.array([0]),
+            pitch_rad=simulation.body_pitch(qpos[None, 3:7]), altitude_m=np.array([altitude]),
+            flap_rad=qpos[None, butterfly.flap_qpos[0]],
+            flap_state=np.array([float(curve.state(step * run_config.flight.dt_s))]),
+            forward_velocity_m_s=forward, vertical_velocity_m_s=vertical,
+            pitch_rate_rad_s=-qvel[None, 4]))
+        # the stroke kept inside the joint, as the Python path keeps it
+        stroke = simulation._FlapModulation(1, curve, butterfly.butterfly.flap_range_rad, 12,
+                                            run_config.flight.dt_s)
+        stroke.update(np.array([0]), expected.flap_amplitude, expected.flap_offset_rad)
+        row = data.plugin_state[state]
+        assert row[drive.FEATHER] == pytest.approx(float(expected.feathering_rad[0]), abs=1e-12)
+        assert row[drive.AMPLITUDE][1] == pytest.approx(stroke._amplitude[0, 1], abs=1e-12)
+        assert row[drive.OFFSET][1] == pytest.approx(stroke._offset[0, 1], abs=1e-12)
+
+
+def test_a_flight_that_leaves_the_band_ends_on_the_same_step():
+    run_config = config.from_dict({"flight": {"duration_s": 1.0, "altitude_limit_m": 0.02},
+                                   "cruise": {"altitude_tolerance_m": 0.01}})
+    python, compiled = _python_and_compiled(run_config)
+    assert python.terminated == compiled.terminated == ["altitude"]
+    assert compiled.steps.tolist() == python.steps.tolist()
+    assert 0 < compiled.steps[0] < 12000
+    np.testing.assert_array_equal(compiled.final_com_m, python.final_com_m)
+
+
+def test_a_flight_that_diverges_is_a_numerical_failure_on_the_same_step():
+    run_config = config.from_dict({"flight": {"duration_s": 0.5,
+                                              "divergence_speed_m_s": 0.5}})
+    python, compiled = _python_and_compiled(run_config)
+    assert python.terminated == compiled.terminated == ["numerical_failure"]
+    assert compiled.steps.tolist() == python.steps.tolist()
+    assert "speed" in compiled.failure[0]
+
+
+def test_compiled_generations_score_as_the_python_path():
+    run_config = config.from_dict({"flight": {"duration_s": 0.2},
+                                   "optimize": {"compiled": True}})
+    python_config = dataclasses.replace(
+        run_config, optimize=dataclasses.replace(run_config.optimize, compiled=False))
+    weights = np.random.default_rng(1).uniform(-1, 1, (4, 25))
+    fast = evaluation.evaluate_chunk(config.dumps(run_config), weights, "literal", 1)
+    slow = evaluation.evaluate_chunk(config.dumps(python_config), weights, "literal", 1)
+    np.testing.assert_allclose(fast.fitness, slow.fitness, rtol=1e-9)
+    assert fast.terminated == slow.terminated
+    assert fast.steps.tolist() == slow.steps.tolist()
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("weights", "0 " * 24, "config 'weights' must hold 25 numbers"),
+    ("weights", "0 " * 24 + "nan", "config 'weights' must hold finite numbers"),
+    ("keyframes", "0 0 0.5 1", "config 'keyframes' must hold 3 to"),
+    ("keyframes", "0 0 0.6 1 0.5 0", "phases must increase strictly"),
+    ("network", "rnn", "config 'network' must be one of none, paper, mlp"),
+    ("control_period", "1.05e-4", "config 'control_period'"),
+    ("fitness", "speed", "config 'fitness' must be one of"),
+    ("flap", "flap_left wing", "'wing' is not an actuator on a hinge joint"),
+])
+def test_a_malformed_config_fails_to_load_naming_the_key(butterfly, curve, key, value,
+                                                         message):
+    cfg = drive.plugin_config(butterfly, curve, simulation.FlightParams(),
+                              controllers.ControllerParams(), np.zeros(25))
+    cfg[key] = value
+    with pytest.raises(drive.DriveError, match=message):
+        drive.with_drive(butterfly, cfg)
+
+
+def test_rk4_is_refused(curve):
+    butterfly = model.build()
+    spec = butterfly.spec.copy()
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    rk4 = dataclasses.replace(butterfly, spec=spec, model=spec.compile())
+    with pytest.raises(drive.DriveError, match="one-stage integrator"):
+        drive.with_drive(rk4, drive.plugin_config(rk4, curve, simulation.FlightParams()))
+
+
+def test_weights_that_do_not_fit_the_mjcf_network_fail_to_load(tmp_path):
+    xml = tmp_path / "butterfly.xml"
+    subprocess.run([sys.executable, "-m", "papilio.cli", "model", "--weights", "cruise",
+                    "--out", str(xml)], check=True, capture_output=True)
+    text = xml.read_text()
+    start = text.index('key="weights" value="') + len('key="weights" value="')
+    cut = text[:start] + text[start:].split(" ", 1)[1]  # one number fewer
+    with pytest.raises(ValueError, match="config 'weights' must hold 163 numbers"):
+        mujoco.MjModel.from_xml_string(cut)
+
+
+FRESH = """
+import sys, mujoco, numpy as np
+from mujoco import rollout
+m = mujoco.MjModel.from_xml_path(sys.argv[1])
+d = mujoco.MjData(m)
+mujoco.mj_resetDataKeyframe(m, d, m.key("start").id)
+spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+state = np.empty(mujoco.mj_stateSize(m, spec))
+mujoco.mj_getState(m, d, state, spec)
+states, _ = rollout.rollout(m, d, state[None], nstep=round(10.0 / m.opt.timestep))
+mujoco.mj_setState(m, d, states[0, -1], spec)
+i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_PLUGIN, "drive")
+print(list(d.plugin_state[m.plugin_stateadr[i]:m.plugin_stateadr[i] + 11]))
+print(sorted(k for k in sys.modules if k.startswith("papilio")))
+"""
+
+
+def test_a_fresh_mujoco_process_flies_the_written_model_through_rollout(tmp_path):
+    xml = tmp_path / "butterfly.xml"
+    subprocess.run([sys.executable, "-m", "papilio.cli", "model", "--preset", "swallowtail",
+                    "--weights", "cruise", "--out", str(xml)], check=True,
+                   capture_output=True)
+    out = subprocess.run([sys.executable, "-c", FRESH, str(xml)], check=True,
+                         capture_output=True, text=True, env={**os.environ}).stdout
+    state_line, modules_line = out.strip().splitlines()
+    state = eval(state_line)
+    assert modules_line == "['papilio', 'papilio._native']"  # the plugin's loader only
+    assert state[drive.STATUS] == 0 and state[drive.STEPS] == 120000  # 10 s flown
+    final = state[drive.FINAL_COM]
+    assert abs(final[2]) < 0.05  # level, as the network flies in papilio
+    assert 1.0 < final[0] / 10.0 < 3.0
+    assert state[drive.SCORE] > 9.9  # seconds within the cruise tolerance

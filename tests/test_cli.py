@@ -105,7 +105,11 @@ def test_model_command_writes_loadable_mjcf(tmp_path, capsys):
     assert "mujoco.viewer" in capsys.readouterr().out
     import mujoco
     m = mujoco.MjModel.from_xml_path(str(out))
-    assert m.nbody == 6 and m.nplugin == 1
+    assert m.nbody == 6 and m.nplugin == 2  # papilio.aero and papilio.drive
+    assert m.key("start").qpos[2] == 1.0  # the flight's start, to reset to
+    bare = tmp_path / "bare.xml"
+    assert cli.main(["model", "--no-drive", "--out", str(bare)]) == 0
+    assert mujoco.MjModel.from_xml_path(str(bare)).nplugin == 1
 
 
 def test_streamed_trajectory_holds_the_bits_of_the_whole_flight(tmp_path, butterfly, curve):

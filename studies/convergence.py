@@ -1,0 +1,247 @@
+"""How far from the paper's time step a flight can go: errors against dt.
+
+Each setting (time step dt, servo natural frequency wn, integrator, wing panel
+rings) is flown and compared with the reference, the paper's dt with
+papilio's default servos, Euler and panels, on four measures:
+
+  force    the wingbeat-averaged aerodynamic force with the body held (its
+           mass and inertia 1e6 times larger, gravity off), over wingbeats
+           2 and 3, as a fraction of the weight: |F - F_ref| / W;
+  track    the largest distance of the body's centre of mass from the
+           reference's over the first 0.1 s and 0.3 s of the flapping-only
+           flight, mm (the flight is unstable, so longer horizons measure
+           its chaos, not the step's error);
+  vacuum   the whole butterfly's mean vertical acceleration in vacuum less
+           free fall, as a fraction of g (studies/vacuum_bias.py);
+  fitness  H of fixed networks over their whole flight against the
+           reference's (the cruise network, 10 s, compiled path).
+
+The butterfly is the preset's (default swallowtail, whose cruise network
+serves the fitness). Prints a table, and writes it as JSON and a figure:
+
+    .venv/bin/python studies/convergence.py [--preset swallowtail] \
+        [--json convergence.json] [--plot docs/figures/convergence.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.util
+import json
+import math
+import pathlib
+import sys
+import time
+
+import mujoco
+import numpy as np
+
+from papilio import config, drive, experiments, fitness, flapping, model, networks, simulation
+
+PAPER_DT_S = 1e-4 / 1.2
+INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
+               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+               "RK4": mujoco.mjtIntegrator.mjINT_RK4}
+
+
+@dataclasses.dataclass(frozen=True)
+class Setting:
+    dt_s: float = PAPER_DT_S
+    servo_rad_s: float = 1.0e4
+    integrator: str = "Euler"
+    wing_rings: int | None = None  # None: the preset's
+
+    def label(self) -> str:
+        rings = "" if self.wing_rings is None else f", {self.wing_rings} rings"
+        return (f"dt {self.dt_s:.3g} s ({self.dt_s / PAPER_DT_S:.0f}x), wn {self.servo_rad_s:g},"
+                f" {self.integrator}{rings}")
+
+
+def run_config(preset: str, setting: Setting, **flight) -> config.RunConfig:
+    table = {"preset": preset,
+             "servo": {"natural_frequency_rad_s": setting.servo_rad_s},
+             "flight": {"dt_s": setting.dt_s, **flight}}
+    if setting.wing_rings is not None:
+        table["butterfly"] = {"wing_rings": setting.wing_rings}
+    return config.from_dict(table)
+
+
+def _with_integrator(butterfly: model.ButterflyModel, name: str) -> model.ButterflyModel:
+    spec = butterfly.spec.copy()
+    spec.option.integrator = INTEGRATORS[name]
+    return dataclasses.replace(butterfly, spec=spec, model=spec.compile())
+
+
+def flights(rc: config.RunConfig, setting: Setting, hold: bool = False,
+            vacuum: bool = False) -> simulation.Flights:
+    if vacuum:
+        rc = dataclasses.replace(rc, aero=dataclasses.replace(rc.aero, rho_kg_m3=1e-12))
+    butterfly, curve = experiments.build(rc)
+    butterfly = _with_integrator(butterfly, setting.integrator)
+    if hold:  # the body held: a million times heavier, no gravity
+        m = butterfly.model
+        m.body_mass[butterfly.body_id] *= 1e6
+        m.body_inertia[butterfly.body_id] *= 1e6
+        m.opt.gravity[:] = 0
+    return simulation.Flights(butterfly, curve, rc.flight, nthread=1)
+
+
+def held_force(preset: str, setting: Setting) -> np.ndarray:
+    """Mean aerodynamic force over wingbeats 2 and 3 with the body held, N."""
+    rc = run_config(preset, setting, duration_s=0.3, record_dt_s=setting.dt_s,
+                    altitude_limit_m=1e9)
+    record = flights(rc, setting, hold=True).run(1)
+    period = 1 / rc.flapping.frequency_hz
+    window = (record.time_s > period + 1e-12) & (record.time_s <= 3 * period + 1e-12)
+    return record.aero_force_n[0, window].mean(axis=0)
+
+
+def track(preset: str, setting: Setting, duration_s: float = 0.3) -> np.ndarray:
+    """Body centre of mass every 1 ms of the flapping-only flight, m."""
+    record_dt = setting.dt_s * max(1, round(1e-3 / setting.dt_s))
+    rc = run_config(preset, setting, duration_s=duration_s, record_dt_s=record_dt,
+                    altitude_limit_m=1e9)
+    return flights(rc, setting).run(1).com_m[0]
+
+
+def vacuum_bias(preset: str, setting: Setting, duration_s: float = 0.3) -> float:
+    """Mean vertical acceleration of the whole butterfly in vacuum, over g, plus 1."""
+    record_dt = setting.dt_s * max(1, round(1e-3 / setting.dt_s))
+    rc = run_config(preset, setting, duration_s=duration_s, record_dt_s=record_dt,
+                    altitude_limit_m=1e9)
+    f = flights(rc, setting, vacuum=True)
+    qpos = f.run(1).qpos[0]
+    if not np.isfinite(qpos).all():
+        return math.nan
+    m, data = f.butterfly.model, mujoco.MjData(f.butterfly.model)
+    root = m.body(model.BODY).id
+    height = np.empty(len(qpos))
+    for i, row in enumerate(qpos):
+        data.qpos[:] = row
+        mujoco.mj_kinematics(m, data)
+        mujoco.mj_comPos(m, data)
+        height[i] = data.subtree_com[root, 2]
+    t = np.arange(len(qpos)) * record_dt
+    fit = np.linalg.lstsq(np.column_stack([np.ones_like(t), t, 0.5 * t**2]), height,
+                          rcond=None)[0]
+    return (fit[2] + model.GRAVITY_M_S2) / model.GRAVITY_M_S2
+
+
+def cruise_fitness(setting: Setting) -> tuple[float, float]:
+    """H of the shipped cruise network flown 10 s at the setting, and the wall time, s
+    (the compiled path; the Python path under RK4, which the drive refuses)."""
+    folder = networks.resolve("cruise")
+    weights = np.array(json.loads((folder / "best_weights.json").read_text())["weights"])
+    base = config.load(folder / "config.toml")
+    rc = dataclasses.replace(base, servo=dataclasses.replace(
+        base.servo, natural_frequency_rad_s=setting.servo_rad_s),
+        flight=dataclasses.replace(base.flight, dt_s=setting.dt_s))
+    if setting.wing_rings is not None:
+        rc = dataclasses.replace(rc, butterfly=dataclasses.replace(
+            rc.butterfly, wing_rings=setting.wing_rings))
+    f = flights(rc, setting)
+    score = fitness.make("cruise", rc.flight, rc.cruise, rc.butterfly.total_mass_kg)
+    start = time.perf_counter()
+    if setting.integrator == "RK4":
+        from papilio import controllers
+        network = controllers.make(rc.controller, weights, f.butterfly.butterfly.feather_range_rad)
+        record = f.run(1, network, score=score, sink=simulation.DISCARD, power=True)
+    else:
+        record = drive.CompiledFlights(f, rc.controller, "cruise", rc.cruise, nthread=1).run(
+            weights[None])
+    return float(score.flight_fitness(record)[0]), time.perf_counter() - start
+
+
+def default_settings() -> list[Setting]:
+    settings = []
+    for dt_factor in (1, 2, 3, 6, 12):
+        dt = PAPER_DT_S * dt_factor
+        for wn in (1e4, 3e3, 1e3):
+            if dt * wn >= 2:  # the servos' explicit stability bound
+                continue
+            for integrator in ("Euler", "implicitfast"):
+                settings.append(Setting(dt, wn, integrator))
+        settings.append(Setting(dt, 1e3 if dt * 3e3 >= 2 else 3e3, "RK4"))
+    settings.append(Setting(PAPER_DT_S * 6, 1e3, "Euler", wing_rings=1))
+    return settings
+
+
+def study(preset: str, settings: list[Setting], progress=print) -> list[dict]:
+    reference = Setting()
+    weight = (config.from_dict({"preset": preset}).butterfly.total_mass_kg
+              * model.GRAVITY_M_S2)
+    ref_force = held_force(preset, reference)
+    ref_track = track(preset, reference)
+    ref_h, ref_wall = cruise_fitness(reference)
+    rows = []
+    for setting in settings:
+        row = {"dt_s": setting.dt_s, "servo_rad_s": setting.servo_rad_s,
+               "integrator": setting.integrator, "wing_rings": setting.wing_rings}
+        with np.errstate(invalid="ignore", over="ignore"):
+            force = held_force(preset, setting)
+            com = track(preset, setting)
+            step = round(1e-3 / setting.dt_s) * setting.dt_s / 1e-3  # samples are 1 ms apart
+            assert math.isclose(step, 1.0), "samples every 1 ms"
+            gap = np.linalg.norm(com - ref_track, axis=1)
+            row["force_error_of_weight"] = float(np.linalg.norm(force - ref_force) / weight)
+            row["track_error_mm_0.1s"] = float(np.nanmax(gap[:101]) * 1e3)
+            row["track_error_mm_0.3s"] = float(np.nanmax(gap) * 1e3)
+            row["vacuum_bias_of_g"] = float(vacuum_bias(preset, setting))
+            h, wall = cruise_fitness(setting)
+        row["cruise_H"], row["cruise_H_ratio"] = h, h / ref_h
+        row["cruise_wall_s"], row["cruise_speedup"] = wall, ref_wall / wall
+        rows.append(row)
+        progress(f"{setting.label():52s} force {row['force_error_of_weight']:8.2%} of W,"
+                 f" track {row['track_error_mm_0.1s']:7.3f} / {row['track_error_mm_0.3s']:7.2f}"
+                 f" mm, vacuum {row['vacuum_bias_of_g']:+7.3%} g, cruise H"
+                 f" {row['cruise_H_ratio']:6.3f} x ref, {wall:5.2f} s")
+    return rows
+
+
+def plot(rows: list[dict], path: pathlib.Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.8), constrained_layout=True)
+    keys = [("force_error_of_weight", "held-body force error / weight", 100, "%"),
+            ("track_error_mm_0.1s", "track error over 0.1 s", 1, "mm"),
+            ("vacuum_bias_of_g", "vacuum bias / g", 100, "%"),
+            ("cruise_H_ratio", "cruise H / reference", 1, "")]
+    groups: dict[tuple, list[dict]] = {}
+    for row in rows:
+        if row["wing_rings"] is None:
+            groups.setdefault((row["integrator"], row["servo_rad_s"]), []).append(row)
+    for ax, (key, title, scale, unit) in zip(axes, keys):
+        for (integrator, wn), group in sorted(groups.items()):
+            dts = [r["dt_s"] * 1e3 for r in group]
+            values = [r[key] * scale for r in group]
+            ax.plot(dts, values, "o-" if integrator == "Euler" else "s--",
+                    label=f"{integrator}, wn {wn:g}")
+        ax.set_xscale("log")
+        ax.set_xlabel("time step, ms")
+        ax.set_title(title + (f", {unit}" if unit else ""))
+        ax.grid(alpha=0.3)
+    axes[0].set_yscale("log")
+    axes[1].set_yscale("log")
+    axes[3].axhline(0.95, color="k", lw=0.8, ls=":")
+    axes[0].legend(fontsize=7)
+    fig.savefig(path, dpi=110)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="swallowtail")
+    parser.add_argument("--json", type=pathlib.Path)
+    parser.add_argument("--plot", type=pathlib.Path)
+    args = parser.parse_args()
+    rows = study(args.preset, default_settings())
+    if args.json:
+        args.json.write_text(json.dumps({"preset": args.preset, "rows": rows}, indent=1))
+    if args.plot:
+        plot(rows, args.plot)
+
+
+if __name__ == "__main__":
+    main()

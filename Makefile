@@ -67,6 +67,7 @@ test: os-test install-test $(BLENDER_VENV)/bpy-installed web/node_modules
 bench: os-gl install
 	$(BIN)/python benchmarks/flight_speed.py
 	$(BIN)/python benchmarks/generation_speed.py
+	$(BIN)/python benchmarks/compiled_speed.py
 
 clean:
 	rm -rf build runs .pytest_cache

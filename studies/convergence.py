@@ -13,8 +13,12 @@ papilio's default servos, Euler and panels, on four measures:
            its chaos, not the step's error);
   vacuum   the whole butterfly's mean vertical acceleration in vacuum less
            free fall, as a fraction of g (studies/vacuum_bias.py);
-  fitness  H of fixed networks over their whole flight against the
-           reference's (the cruise network, 10 s, compiled path).
+  fitness  H of a fixed network over its whole flight against the
+           reference's (the shipped cruise network, 10 s, compiled path).
+
+The reference of each setting has the same servos at a quarter of the
+paper's dt (Euler): the rows measure the step's error, the paper's dt's
+included; a softer servo is a change of the model, not an error of the step.
 
 The butterfly is the preset's (default swallowtail, whose cruise network
 serves the fitness). Prints a table, and writes it as JSON and a figure:
@@ -42,7 +46,13 @@ from papilio import config, drive, experiments, fitness, flapping, model, networ
 PAPER_DT_S = 1e-4 / 1.2
 INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                "RK4": mujoco.mjtIntegrator.mjINT_RK4}
+
+
+REFERENCE_DT_S = PAPER_DT_S / 4
+"""The reference's time step, s: a quarter of the paper's, so that the paper's
+own error shows (a first-order method's error at dt/4 is a quarter of it at dt)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,28 +83,40 @@ def _with_integrator(butterfly: model.ButterflyModel, name: str) -> model.Butter
     return dataclasses.replace(butterfly, spec=spec, model=spec.compile())
 
 
-def flights(rc: config.RunConfig, setting: Setting, hold: bool = False,
-            vacuum: bool = False) -> simulation.Flights:
+def flights(rc: config.RunConfig, setting: Setting, vacuum: bool = False
+            ) -> simulation.Flights:
     if vacuum:
         rc = dataclasses.replace(rc, aero=dataclasses.replace(rc.aero, rho_kg_m3=1e-12))
     butterfly, curve = experiments.build(rc)
     butterfly = _with_integrator(butterfly, setting.integrator)
-    if hold:  # the body held: a million times heavier, no gravity
-        m = butterfly.model
-        m.body_mass[butterfly.body_id] *= 1e6
-        m.body_inertia[butterfly.body_id] *= 1e6
-        m.opt.gravity[:] = 0
     return simulation.Flights(butterfly, curve, rc.flight, nthread=1)
 
 
 def held_force(preset: str, setting: Setting) -> np.ndarray:
-    """Mean aerodynamic force over wingbeats 2 and 3 with the body held, N."""
-    rc = run_config(preset, setting, duration_s=0.3, record_dt_s=setting.dt_s,
-                    altitude_limit_m=1e9)
-    record = flights(rc, setting, hold=True).run(1)
+    """Mean aerodynamic force over wingbeats 2 and 3 with the body held at its
+    start (its pose and velocity put back before every step), N: the free
+    joint's share of qfrc_passive, which sums the plugin's force on every body."""
+    rc = run_config(preset, setting, duration_s=0.3, altitude_limit_m=1e9)
+    f = flights(rc, setting)
+    m, data, b = f.butterfly.model, mujoco.MjData(f.butterfly.model), f.butterfly
+    qpos0, qvel0 = f.initial_qpos(), f.initial_qvel()
+    data.qpos[:], data.qvel[:] = qpos0, qvel0
     period = 1 / rc.flapping.frequency_hz
-    window = (record.time_s > period + 1e-12) & (record.time_s <= 3 * period + 1e-12)
-    return record.aero_force_n[0, window].mean(axis=0)
+    nstep = round(3 * period / setting.dt_s)
+    first = round(period / setting.dt_s)
+    time = np.arange(nstep) * setting.dt_s
+    command = b.servo.feedforward(f.curve.angle(time), f.curve.rate(time),
+                                  f.curve.acceleration(time))
+    force = np.zeros(3)
+    for step in range(nstep):
+        data.qpos[:7], data.qvel[:6] = qpos0[:7], qvel0[:6]
+        data.ctrl[b.flap_ctrl], data.ctrl[b.feather_ctrl] = command[step], 0.0
+        mujoco.mj_step(m, data)
+        if step >= first:
+            force += data.qfrc_passive[:3]
+        if not np.isfinite(data.qpos).all():
+            return np.full(3, np.nan)
+    return force / (nstep - first)
 
 
 def track(preset: str, setting: Setting, duration_s: float = 0.3) -> np.ndarray:
@@ -102,7 +124,8 @@ def track(preset: str, setting: Setting, duration_s: float = 0.3) -> np.ndarray:
     record_dt = setting.dt_s * max(1, round(1e-3 / setting.dt_s))
     rc = run_config(preset, setting, duration_s=duration_s, record_dt_s=record_dt,
                     altitude_limit_m=1e9)
-    return flights(rc, setting).run(1).com_m[0]
+    with np.errstate(invalid="ignore", over="ignore"):
+        return flights(rc, setting).run(1).com_m[0]
 
 
 def vacuum_bias(preset: str, setting: Setting, duration_s: float = 0.3) -> float:
@@ -111,7 +134,8 @@ def vacuum_bias(preset: str, setting: Setting, duration_s: float = 0.3) -> float
     rc = run_config(preset, setting, duration_s=duration_s, record_dt_s=record_dt,
                     altitude_limit_m=1e9)
     f = flights(rc, setting, vacuum=True)
-    qpos = f.run(1).qpos[0]
+    with np.errstate(invalid="ignore", over="ignore"):
+        qpos = f.run(1).qpos[0]
     if not np.isfinite(qpos).all():
         return math.nan
     m, data = f.butterfly.model, mujoco.MjData(f.butterfly.model)
@@ -154,48 +178,57 @@ def cruise_fitness(setting: Setting) -> tuple[float, float]:
 
 
 def default_settings() -> list[Setting]:
+    """dt from the paper's to 1 ms under Euler and implicit, for servos of 1e4
+    (papilio's default), 3000 and 1000 rad/s within their stability bound
+    dt < 2 / wn; RK4; and the wing's panel rings from 1 to 8 at the paper's dt."""
     settings = []
-    for dt_factor in (1, 2, 3, 6, 12):
-        dt = PAPER_DT_S * dt_factor
-        for wn in (1e4, 3e3, 1e3):
-            if dt * wn >= 2:  # the servos' explicit stability bound
-                continue
-            for integrator in ("Euler", "implicitfast"):
-                settings.append(Setting(dt, wn, integrator))
-        settings.append(Setting(dt, 1e3 if dt * 3e3 >= 2 else 3e3, "RK4"))
-    settings.append(Setting(PAPER_DT_S * 6, 1e3, "Euler", wing_rings=1))
+    for wn in (1e4, 3e3, 1e3):
+        for dt_factor in (1, 2, 3, 6, 12):
+            dt = PAPER_DT_S * dt_factor
+            if dt * wn < 2:
+                settings += [Setting(dt, wn, "Euler"), Setting(dt, wn, "implicit")]
+    settings += [Setting(PAPER_DT_S, 1e3, "RK4"), Setting(PAPER_DT_S * 6, 1e3, "RK4")]
+    settings += [Setting(PAPER_DT_S, 1e4, "Euler", wing_rings=rings) for rings in (1, 4, 8)]
     return settings
 
 
 def study(preset: str, settings: list[Setting], progress=print) -> list[dict]:
-    reference = Setting()
+    """Each setting's errors against REFERENCE_DT_S with the same servos (Euler,
+    the preset's panels): the error of the step alone, not of a softer servo,
+    which is a change of the model."""
     weight = (config.from_dict({"preset": preset}).butterfly.total_mass_kg
               * model.GRAVITY_M_S2)
-    ref_force = held_force(preset, reference)
-    ref_track = track(preset, reference)
-    ref_h, ref_wall = cruise_fitness(reference)
+    references = {}
     rows = []
     for setting in settings:
+        if setting.servo_rad_s not in references:
+            reference = Setting(dt_s=REFERENCE_DT_S, servo_rad_s=setting.servo_rad_s)
+            references[setting.servo_rad_s] = (held_force(preset, reference),
+                                               track(preset, reference),
+                                               cruise_fitness(reference))
+        ref_force, ref_track, (ref_h, ref_wall) = references[setting.servo_rad_s]
         row = {"dt_s": setting.dt_s, "servo_rad_s": setting.servo_rad_s,
                "integrator": setting.integrator, "wing_rings": setting.wing_rings}
         with np.errstate(invalid="ignore", over="ignore"):
             force = held_force(preset, setting)
             com = track(preset, setting)
-            step = round(1e-3 / setting.dt_s) * setting.dt_s / 1e-3  # samples are 1 ms apart
-            assert math.isclose(step, 1.0), "samples every 1 ms"
             gap = np.linalg.norm(com - ref_track, axis=1)
+            failed = np.flatnonzero(~np.isfinite(gap))
+            row["fails_at_s"] = float(failed[0] * 1e-3) if len(failed) else None
             row["force_error_of_weight"] = float(np.linalg.norm(force - ref_force) / weight)
-            row["track_error_mm_0.1s"] = float(np.nanmax(gap[:101]) * 1e3)
-            row["track_error_mm_0.3s"] = float(np.nanmax(gap) * 1e3)
+            row["track_error_mm_0.1s"] = float(np.max(gap[:101]) * 1e3)
+            row["track_error_mm_0.3s"] = float(np.max(gap) * 1e3)
             row["vacuum_bias_of_g"] = float(vacuum_bias(preset, setting))
             h, wall = cruise_fitness(setting)
         row["cruise_H"], row["cruise_H_ratio"] = h, h / ref_h
         row["cruise_wall_s"], row["cruise_speedup"] = wall, ref_wall / wall
         rows.append(row)
-        progress(f"{setting.label():52s} force {row['force_error_of_weight']:8.2%} of W,"
+        progress(f"{setting.label():52s} force {row['force_error_of_weight']:8.3%} of W,"
                  f" track {row['track_error_mm_0.1s']:7.3f} / {row['track_error_mm_0.3s']:7.2f}"
                  f" mm, vacuum {row['vacuum_bias_of_g']:+7.3%} g, cruise H"
-                 f" {row['cruise_H_ratio']:6.3f} x ref, {wall:5.2f} s")
+                 f" {row['cruise_H_ratio']:6.3f} x ref, {wall:5.2f} s"
+                 + (f", fails at {row['fails_at_s']:.3f} s" if row["fails_at_s"] is not None
+                    else ""))
     return rows
 
 
@@ -207,24 +240,24 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.8), constrained_layout=True)
     keys = [("force_error_of_weight", "held-body force error / weight", 100, "%"),
             ("track_error_mm_0.1s", "track error over 0.1 s", 1, "mm"),
-            ("vacuum_bias_of_g", "vacuum bias / g", 100, "%"),
+            ("vacuum_bias_of_g", "|vacuum bias| / g", 100, "%"),
             ("cruise_H_ratio", "cruise H / reference", 1, "")]
     groups: dict[tuple, list[dict]] = {}
     for row in rows:
-        if row["wing_rings"] is None:
+        if row["wing_rings"] is None and row["fails_at_s"] is None:
             groups.setdefault((row["integrator"], row["servo_rad_s"]), []).append(row)
     for ax, (key, title, scale, unit) in zip(axes, keys):
         for (integrator, wn), group in sorted(groups.items()):
             dts = [r["dt_s"] * 1e3 for r in group]
             values = [r[key] * scale for r in group]
-            ax.plot(dts, values, "o-" if integrator == "Euler" else "s--",
-                    label=f"{integrator}, wn {wn:g}")
+            ax.plot(dts, np.abs(values) if key == "vacuum_bias_of_g" else values,
+                    "o-" if integrator == "Euler" else "s--", label=f"{integrator}, wn {wn:g}")
         ax.set_xscale("log")
         ax.set_xlabel("time step, ms")
         ax.set_title(title + (f", {unit}" if unit else ""))
         ax.grid(alpha=0.3)
-    axes[0].set_yscale("log")
-    axes[1].set_yscale("log")
+    for ax in axes[:3]:
+        ax.set_yscale("log")
     axes[3].axhline(0.95, color="k", lw=0.8, ls=":")
     axes[0].legend(fontsize=7)
     fig.savefig(path, dpi=110)

@@ -66,3 +66,28 @@ def test_flapping_in_vacuum_has_a_first_order_bias_of_the_velocity_terms():
         2 * euler, rel=0.02)
     assert vacuum_bias.bias(paper_dt, "implicit", duration_s=0.3) == pytest.approx(
         -euler, rel=0.02)
+
+
+def test_the_vacuum_bias_vanishes_for_strokes_symmetric_in_time():
+    """It is the net of the up- and downstroke's errors: none where they take
+    equal times, reversed where the upstroke is the faster one."""
+    vacuum_bias = _load("vacuum_bias")
+    paper_dt = 1e-4 / 1.2
+    quick_down = vacuum_bias.bias(paper_dt, curve=vacuum_bias.stroke_curve(0.375))
+    symmetric = vacuum_bias.bias(paper_dt, curve=vacuum_bias.stroke_curve(0.5))
+    quick_up = vacuum_bias.bias(paper_dt, curve=vacuum_bias.stroke_curve(0.625))
+    assert quick_down < -0.002
+    assert abs(symmetric) < 1e-5
+    assert quick_up == pytest.approx(-quick_down, rel=0.01)
+
+
+def test_a_fast_runs_best_network_replays_on_the_python_path(tmp_path):
+    from papilio import cli
+    fast_replay = _load("fast_replay")
+    run = tmp_path / "fast"
+    assert cli.main(["optimize", "--fast", "--duration", "0.1", "--particles", "3",
+                     "--iterations", "2", "--out", str(run), "--quiet"]) == 0
+    result = fast_replay.replay(run)
+    # the optimiser flew the compiled path; the replay flies Python's: the same H
+    assert result["own settings"]["ratio"] == pytest.approx(1.0, abs=1e-9)
+    assert {"paper dt, the run's servos", "paper-dt mode"} <= set(result)

@@ -7,9 +7,10 @@ import math
 import pathlib
 import sys
 
-from papilio import (aero, config, controllers, drive, evaluation, experiments, fitness, flapping,
-                     gltf, model, morphology, networks, optimization, optimizers, presets,
-                     replay, runs, simulation, stability, sweep, trajectory, video, viewer)
+from papilio import (aero, config, controllers, drive, evaluation, experiments, fast, fitness,
+                     flapping, gltf, model, morphology, networks, optimization, optimizers,
+                     presets, replay, runs, simulation, stability, sweep, trajectory, video,
+                     viewer)
 
 _ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
            flapping.FlappingError, aero.AeroError, model.ModelError, simulation.SimulationError,
@@ -56,6 +57,14 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
                         help="physics time step, s (default 1/1.2e4 = 8.33e-5)")
 
 
+def _add_fast_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fast", action="store_true",
+                        help=f"fast mode: dt {fast.FAST_DT_S:.3g} s (3x the paper's) with"
+                             f" {fast.FAST_SERVO_RAD_S:g} rad/s servos and, for optimize, the"
+                             " compiled drive; its errors stay within the bounds of"
+                             " papilio.fast (README, 'Fast mode')")
+
+
 def _run_config(args: argparse.Namespace) -> config.RunConfig:
     overrides: dict = {}
     if args.preset and args.config:
@@ -74,7 +83,13 @@ def _run_config(args: argparse.Namespace) -> config.RunConfig:
     if flight:
         overrides["flight"] = flight
     base = config.load(args.config) if args.config else None
-    return config.from_dict(overrides, base)
+    run_config = config.from_dict(overrides, base)
+    if getattr(args, "fast", False):
+        if args.dt is not None:
+            raise config.ConfigError(f"--fast sets the time step ({fast.FAST_DT_S:.4g} s):"
+                                     " give --fast or --dt, not both")
+        run_config = fast.apply(run_config)
+    return run_config
 
 
 class _ProgressBar:
@@ -133,10 +148,11 @@ def _fly(args: argparse.Namespace) -> int:
 
 def _optimize(args: argparse.Namespace) -> int:
     if args.resume:
-        if args.config or args.preset or args.duration or args.dt or args.start or any(
+        if (args.config or args.preset or args.duration or args.dt or args.start or args.fast
+                or any(
                 value is not None for value in (args.seed, args.particles, args.iterations,
                                                 args.optimizer, args.fitness,
-                                                args.controller)):
+                                                args.controller))):
             raise config.ConfigError("--resume continues a run with its own config.toml:"
                                      " give no other settings")
         run_config = config.load(args.resume / experiments.CONFIG)
@@ -346,10 +362,12 @@ def parser() -> argparse.ArgumentParser:
                           " (an mlp's also the flapping; its config.toml unless --config is"
                           " given), or a network shipped with papilio by name:"
                           f" {', '.join(networks.names()) or 'none'}")
+    _add_fast_option(fly)
     fly.set_defaults(run=_fly)
 
     opt = commands.add_parser("optimize", help="experiment 2: the feathering network by PSO")
     _add_config_options(opt)
+    _add_fast_option(opt)
     opt.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/optimize"),
                      help="run folder to write (default runs/optimize)")
     opt.add_argument("--resume", type=pathlib.Path, metavar="RUN_DIR",

@@ -1,0 +1,156 @@
+"""Speed of the compiled path, side by side with the Python path and bare MuJoCo.
+
+In one process, alternating (best of --repeat each):
+
+  one 10 s flight of the paper model on one thread, with the altitude band
+  off so that every flight runs every step:
+    bare         mujoco.rollout of the same model without papilio.aero, its
+                 servo commands computed beforehand (the engine alone);
+    bare + aero  the same with papilio.aero (the engine and papilio's air);
+    python       papilio's Python path (simulation.Flights) with the paper's
+                 4-4-1 network called every 1 ms;
+    compiled     papilio.drive (drive.CompiledFlights) with the same network;
+    fast         compiled, in the preset's fast mode (papilio.fast);
+  a worst-case generation: 20 such flights on all cores, python, compiled
+  and fast;
+  a CMA-ES generation of 256 networks in fast mode, with the band on (as
+  in an optimisation).
+
+Run:
+
+    .venv/bin/python benchmarks/compiled_speed.py [--repeat 3] [--json FILE]
+"""
+
+import argparse
+import dataclasses
+import json
+import os
+import time
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from papilio import config, controllers, drive, evaluation, experiments, fast, model, simulation
+
+try:
+    from flight_speed import cpu_name
+except ImportError:  # run from elsewhere
+    import platform
+
+    def cpu_name() -> str:
+        return platform.processor() or platform.machine()
+
+
+def worst_case(run_config: config.RunConfig) -> config.RunConfig:
+    """run_config with the altitude band off: every flight runs its whole time."""
+    return dataclasses.replace(run_config, flight=dataclasses.replace(
+        run_config.flight, altitude_limit_m=1e9))
+
+
+def bare(run_config: config.RunConfig, with_aero: bool) -> float:
+    """Wall time of mujoco.rollout of the flapping-only flight, s."""
+    butterfly = model.build(run_config.butterfly, run_config.aero, run_config.servo,
+                            timestep_s=run_config.flight.dt_s, with_plugin=with_aero)
+    _, curve = experiments.build(run_config)
+    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    m, data = butterfly.model, mujoco.MjData(butterfly.model)
+    data.qpos[:], data.qvel[:] = flights.initial_qpos(), flights.initial_qvel()
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, data, state, spec)
+    nstep = run_config.flight.nstep
+    t = np.arange(nstep) * run_config.flight.dt_s
+    control = np.zeros((1, nstep, m.nu))
+    control[0][:, butterfly.flap_ctrl] = butterfly.servo.feedforward(
+        curve.angle(t), curve.rate(t), curve.acceleration(t))[:, None]
+    start = time.perf_counter()
+    rollout.rollout(m, data, state[None], control, nstep=nstep)
+    return time.perf_counter() - start
+
+
+def python_path(run_config: config.RunConfig, weights: np.ndarray, nthread: int) -> float:
+    butterfly, curve = experiments.build(run_config)
+    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread)
+    network = controllers.make(run_config.controller, weights,
+                               butterfly.butterfly.feather_range_rad)
+    start = time.perf_counter()
+    flights.run(len(weights), network, sink=simulation.DISCARD)
+    return time.perf_counter() - start
+
+
+def compiled_path(run_config: config.RunConfig, weights: np.ndarray, nthread: int) -> float:
+    butterfly, curve = experiments.build(run_config)
+    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread)
+    compiled = drive.CompiledFlights(flights, run_config.controller, nthread=nthread)
+    start = time.perf_counter()
+    compiled.run(weights)
+    return time.perf_counter() - start
+
+
+def cmaes_generation(run_config: config.RunConfig, particles: int) -> tuple[float, int]:
+    """Wall time and physics steps of one generation of CMA-ES's first draw."""
+    from papilio import optimizers
+
+    optimizer = optimizers.make("cmaes", run_config.controller.nweight, dataclasses.replace(
+        run_config.search, particles=particles), seed=0)
+    toml = config.dumps(run_config)
+    executor = evaluation.LocalExecutor(nthread=0)
+    weights = optimizer.ask()
+    evaluation.compiled_for(toml, run_config.optimize.fitness, 0)  # built outside the timing
+    start = time.perf_counter()
+    result = executor.evaluate(toml, weights, run_config.optimize.fitness)
+    return time.perf_counter() - start, int(result.steps.sum())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--json")
+    args = parser.parse_args()
+    paper = worst_case(config.from_dict({}))
+    quick = worst_case(fast.apply(config.from_dict({})))
+    rng = np.random.default_rng(0)
+    one, twenty = rng.uniform(-1, 1, (1, 25)), rng.uniform(-1, 1, (20, 25))
+    single = {"bare": lambda: bare(paper, False), "bare_aero": lambda: bare(paper, True),
+              "python": lambda: python_path(paper, one, 1),
+              "compiled": lambda: compiled_path(paper, one, 1),
+              "fast": lambda: compiled_path(quick, one, 1)}
+    generation = {"python": lambda: python_path(paper, twenty, 0),
+                  "compiled": lambda: compiled_path(paper, twenty, 0),
+                  "fast": lambda: compiled_path(quick, twenty, 0)}
+    walls = {f"flight_{name}": [] for name in single}
+    walls.update({f"generation_{name}": [] for name in generation})
+    for _ in range(args.repeat):  # alternating, so that all see the same machine
+        for name, run in single.items():
+            walls[f"flight_{name}"].append(run())
+        for name, run in generation.items():
+            walls[f"generation_{name}"].append(run())
+    best = {name: min(values) for name, values in walls.items()}
+    cma_config = fast.apply(config.from_dict({"optimize": {"optimizer": "cmaes"}}))
+    cma_wall, cma_steps = cmaes_generation(cma_config, 256)
+    steps = paper.flight.nstep
+    figures = {"date": time.strftime("%Y-%m-%d"), "machine": f"{cpu_name()},"
+               f" {os.cpu_count()} CPUs", "mujoco": mujoco.__version__,
+               "repeat": args.repeat, "paper_steps": steps,
+               "fast_dt_s": quick.flight.dt_s, "best_wall_s": best, "all_wall_s": walls,
+               "cmaes256_generation_wall_s": cma_wall, "cmaes256_generation_steps": cma_steps}
+    print(f"10 s flight, paper model, paper network, one thread (best of {args.repeat}):")
+    for name in single:
+        wall = best[f"flight_{name}"]
+        print(f"  {name:10s} {wall:7.3f} s  {wall / steps * 1e6:6.2f} us/paper step"
+              f"  {wall / best['flight_bare']:5.2f}x bare")
+    print(f"generation of 20 x 10 s flights on {os.cpu_count()} cores:")
+    for name in generation:
+        wall = best[f"generation_{name}"]
+        print(f"  {name:10s} {wall:7.3f} s  {best['generation_python'] / wall:5.2f}x faster"
+              " than python")
+    print(f"CMA-ES generation of 256 in fast mode (band on): {cma_wall:.2f} s,"
+          f" {cma_steps} steps; 100 generations ~ {cma_wall * 100 / 60:.1f} min")
+    if args.json:
+        with open(args.json, "w") as file:
+            json.dump(figures, file, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""The fast mode: the largest time step whose errors stay inside stated bounds.
+
+``--fast`` (``fly``, ``optimize``) runs a config at FAST_DT_S, three times the
+paper's time step, with servos of FAST_SERVO_RAD_S (the default 1e4 rad/s
+servos are unstable above dt = 2 / wn = 2e-4 s), and evaluates optimisations
+on the compiled path (papilio.drive). The paper-dt mode stays the default, for
+reproduction.
+
+The bounds, each against a flight at a quarter of the paper's step
+(studies/convergence.py measures them for every setting; tests/test_fast.py
+holds the fast mode to them):
+
+  - the wingbeat-averaged aerodynamic force with the body held within 1 % of
+    the weight, a fifth of the 5 % that the cruise targets allow the vertical
+    force;
+  - the spurious net force of flapping in vacuum (a first-order error of the
+    step, always downward under Euler) within 1 % of the weight, the same;
+  - the body's track over the first 0.1 s within 1 mm (3 % of a wing's mean
+    chord);
+  - the shipped cruise network's fitness H within 5 %.
+
+At the paper's own step the four are 0.16 %, 0.25 %, 0.19 mm and 6 % (the
+last with the 1e4 rad/s servos, whose 1 ms feathering jumps the step barely
+resolves; 0.8 % with 3000 rad/s servos); at FAST_DT_S 0.67 %, 0.74 %,
+0.63 mm and 3.1 % on the ooe2009 butterfly. Six times the paper's step
+breaks the force and vacuum bounds (1.4 %, 1.5 %).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from papilio import config
+
+PAPER_DT_S = 1e-4 / 1.2
+FAST_DT_S = 3 * PAPER_DT_S
+"""The fast mode's time step, s (2.5e-4: 4 steps per 1 ms control period)."""
+FAST_SERVO_RAD_S = 3000.0
+"""The fast mode's servo natural frequency, rad/s: 48 times the wingbeat's
+63 rad/s, and dt wn = 0.75, well inside the explicit bound dt wn < 2."""
+
+BOUNDS = {
+    "force_error_of_weight": 0.01,
+    "vacuum_bias_of_g": 0.01,
+    "track_error_mm_0.1s": 1.0,
+    "cruise_H_change": 0.05,
+}
+"""The fast mode's error bounds (module docstring)."""
+
+
+def apply(run_config: config.RunConfig) -> config.RunConfig:
+    """run_config in the fast mode: FAST_DT_S, FAST_SERVO_RAD_S, compiled evaluation."""
+    fast = dataclasses.replace(
+        run_config,
+        flight=dataclasses.replace(run_config.flight, dt_s=FAST_DT_S),
+        servo=dataclasses.replace(run_config.servo, natural_frequency_rad_s=FAST_SERVO_RAD_S),
+        optimize=dataclasses.replace(run_config.optimize, compiled=True))
+    fast.validate()
+    return fast

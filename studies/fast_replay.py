@@ -1,0 +1,56 @@
+"""How much of a fast-mode optimisation's H survives at the paper's time step.
+
+Flies an optimize run's best network once more on the Python path: with the
+run's own settings, at the paper's dt with the run's servos, and in the
+paper-dt mode (the paper's dt and papilio's default 1e4 rad/s servos), and
+prints H of each against the optimiser's best:
+
+    .venv/bin/python studies/fast_replay.py RUN_DIR [RUN_DIR ...] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pathlib
+
+from papilio import config, evaluation, experiments, optimization, model
+
+PAPER_DT_S = 1e-4 / 1.2
+
+
+def replay(run_dir: pathlib.Path) -> dict:
+    run_config = config.load(run_dir / experiments.CONFIG)
+    weights = optimization.load_weights(run_dir, run_config.controller)
+    variant = run_config.optimize.fitness
+    best = json.loads((run_dir / "summary.json").read_text())["final_best_H"]
+    settings = {
+        "own settings": run_config,
+        "paper dt, the run's servos": dataclasses.replace(
+            run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S)),
+        "paper-dt mode": dataclasses.replace(
+            run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S),
+            servo=model.ServoParams()),
+    }
+    result = {"run": str(run_dir), "fitness": variant, "optimiser_best_H": best}
+    for label, settings_config in settings.items():
+        _, h = evaluation.fly_weights(config.dumps(settings_config), weights[None], variant,
+                                      nthread=1)
+        result[label] = {"H": float(h[0]), "ratio": float(h[0] / best)}
+        print(f"{run_dir}: {label:28s} H {h[0]:.6g} ({h[0] / best:.3f} of the best)")
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", type=pathlib.Path, nargs="+")
+    parser.add_argument("--json", type=pathlib.Path)
+    args = parser.parse_args()
+    results = [replay(run) for run in args.runs]
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -36,8 +36,12 @@
 // al.'s eq. 5 on the paper's scale of one term per 1/1.2e-4 s; cruise: seconds
 // within altitude_tolerance of the start), and the servos' positive and net
 // mechanical work, P = (gear F - D v) v per servo, positive summing max(P, 0).
-// The start (time 0) is wherever the data is at time 0: forward at time 0
-// restarts the bookkeeping there.
+// A flight starts at time 0, wherever the data is then: forward at time 0
+// restarts the bookkeeping there (a host that starts at another time gets the
+// step index since time 0 as its steps, and the network's first output at the
+// next control period). The time step, the joints' ranges and the body's
+// centre of mass are read when the data is made: change them in the model, not
+// in a live one.
 //
 // plugin_state layout (STATE_* below; papilio.drive reads it by these offsets):
 //   0 status: 0 flying, 1 left the altitude band, 2 non-finite state,
@@ -208,10 +212,12 @@ static int read_names(const mjModel* m, int instance, const char* key, const cha
   int n = 0;
   const char* p = text;
   for (;;) {
-    while (*p == ' ' || *p == '\t' || *p == '\n') p++;
+    while (*p == ' ' || *p == '\t' || *p == '\n' || *p == '\r') p++;
     if (!*p) break;
     int len = 0;
-    while (p[len] && p[len] != ' ' && p[len] != '\t' && p[len] != '\n') len++;
+    while (p[len] && p[len] != ' ' && p[len] != '\t' && p[len] != '\n' && p[len] != '\r') {
+      len++;
+    }
     int found = -1;
     for (int i = 0; i < nname; i++) {
       if ((int)strlen(names[i]) == len && strncmp(p, names[i], len) == 0) found = i;
@@ -292,8 +298,10 @@ static double edge_slope(double h0, double h1, double m0, double m1) {
   return d;
 }
 
-static void pchip(const double* x, const double* y, int n, double* c) {
-  double h[64], mk[64], dk[64];
+static int pchip(const double* x, const double* y, int n, double* c) {
+  double* h = malloc(3 * n * sizeof(double));
+  if (!h) return -1;
+  double *mk = h + n, *dk = h + 2 * n;
   for (int k = 0; k < n - 1; k++) {
     h[k] = x[k + 1] - x[k];
     mk[k] = (y[k + 1] - y[k]) / h[k];
@@ -316,6 +324,8 @@ static void pchip(const double* x, const double* y, int n, double* c) {
     c[4 * k + 2] = dk[k];
     c[4 * k + 3] = y[k];
   }
+  free(h);
+  return 0;
 }
 
 static void drive_free(Drive* drive) {
@@ -325,30 +335,42 @@ static void drive_free(Drive* drive) {
   free(drive);
 }
 
-#define MAX_KEYFRAMES 24  // wrapped with 3 on each side: at most 30 knots
+#define MAX_KEYFRAMES 1000  // papilio.morphology.MAX_TABLE_ROWS
 
 static int read_curve(const mjModel* m, int instance, Drive* drive) {
-  double table[2 * MAX_KEYFRAMES + 1];
-  int got = parse_numbers(m, instance, "keyframes", table, 2 * MAX_KEYFRAMES + 1);
-  if (got < 0) return -1;
-  if (got % 2 || got < 6 || got > 2 * MAX_KEYFRAMES) {
-    mju_warning("papilio.drive: config 'keyframes' must hold 3 to %d (phase, angle) pairs,"
-                " got %d number(s)", MAX_KEYFRAMES, got);
-    return -1;
+  // the table, and the wrapped knots and values (3 more on each side)
+  double* table = malloc((2 * MAX_KEYFRAMES + 1 + 2 * (MAX_KEYFRAMES + 6)) * sizeof(double));
+  if (!table) return -1;
+  double* x = table + 2 * MAX_KEYFRAMES + 1;
+  double* y = x + MAX_KEYFRAMES + 6;
+  int status = -1;
+  const char* text = mj_getPluginConfig(m, instance, "keyframes");
+  int count = 0;  // numbers in the text, for the message
+  for (const char* p = text; p && *p; p++) {
+    if ((p == text || p[-1] == ' ' || p[-1] == '\t' || p[-1] == '\n') && *p != ' ' &&
+        *p != '\t' && *p != '\n') {
+      count++;
+    }
   }
+  if (count % 2 || count < 6 || count > 2 * MAX_KEYFRAMES) {
+    mju_warning("papilio.drive: config 'keyframes' must hold 3 to %d (phase, angle) pairs,"
+                " got %d number(s)", MAX_KEYFRAMES, count);
+    goto done;
+  }
+  int got = parse_numbers(m, instance, "keyframes", table, 2 * MAX_KEYFRAMES);
+  if (got < 0) goto done;
   int n = got / 2;
   for (int i = 0; i < n; i++) {
     double phase = table[2 * i];
     if (phase < 0 || phase >= 1 || (i > 0 && phase <= table[2 * i - 2])) {
       mju_warning("papilio.drive: config 'keyframes': phases must increase strictly within"
                   " [0, 1)");
-      return -1;
+      goto done;
     }
   }
   // wrap the table as papilio.flapping does: the last and first keyframes of
   // the neighbouring wingbeats on either side
   int wrap = n - 1 < 3 ? n - 1 : 3, nknot = n + 2 * wrap;
-  double x[MAX_KEYFRAMES + 6], y[MAX_KEYFRAMES + 6];
   for (int i = 0; i < wrap; i++) {
     x[i] = table[2 * (n - wrap + i)] - 1;
     y[i] = table[2 * (n - wrap + i) + 1];
@@ -365,9 +387,9 @@ static int read_curve(const mjModel* m, int instance, Drive* drive) {
   drive->npiece = nknot - 1;
   drive->x = malloc(nknot * sizeof(double));
   drive->c = malloc(4 * drive->npiece * sizeof(double));
-  if (!drive->x || !drive->c) return -1;
+  if (!drive->x || !drive->c) goto done;
   memcpy(drive->x, x, nknot * sizeof(double));
-  pchip(x, y, nknot, drive->c);
+  if (pchip(x, y, nknot, drive->c)) goto done;
   drive->centre = (low + high) / 2;
   drive->half_stroke = (high - low) / 2;
   int joint = m->actuator_trnid[2 * drive->flap_act[0]];
@@ -377,11 +399,14 @@ static int read_curve(const mjModel* m, int instance, Drive* drive) {
     mju_warning("papilio.drive: config 'keyframes': the curve spans [%g, %g] rad, outside"
                 " the flapping joint's range [%g, %g]", low, high, drive->flap_low,
                 drive->flap_high);
-    return -1;
+    goto done;
   }
   double span = drive->flap_high - drive->flap_low;
   drive->amplitude_max = high > low ? span / (high - low) : INFINITY;
-  return 0;
+  status = 0;
+done:
+  free(table);
+  return status;
 }
 
 // Piece of phase (scipy's find_interval: x[i] <= phase < x[i + 1]).
@@ -451,8 +476,9 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
     drive->scale[IN_FLAP_STATE] = 1.0;
     drive->noutput = 1;
     drive->output[0] = OUT_FEATHERING;
-    for (int k = 0; k < 5; k++) {
-      static const char* keys[] = {"layers", "inputs", "scales", "outputs", "offset_range"};
+    for (int k = 0; k < 6; k++) {
+      static const char* keys[] = {"layers", "inputs", "scales", "outputs", "offset_range",
+                                   "amplitude_range"};
       const char* text = mj_getPluginConfig(m, instance, keys[k]);
       if (text && text[0]) {
         mju_warning("papilio.drive: config '%s' applies to network mlp; the paper's network"
@@ -474,7 +500,7 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
     drive->noutput = read_names(m, instance, "outputs", kOutputNames, NOUTPUT_KIND,
                                 drive->output, NOUTPUT_KIND);
     if (drive->noutput < 0) return -1;
-    if (drive->ninput != (int)sizes[0] || drive->noutput != (int)sizes[nsize - 1]) {
+    if (drive->ninput != sizes[0] || drive->noutput != sizes[nsize - 1]) {
       mju_warning("papilio.drive: config 'layers' must start with the number of 'inputs' (%d)"
                   " and end with the number of 'outputs' (%d)", drive->ninput,
                   drive->noutput);
@@ -608,7 +634,7 @@ static Drive* drive_build(const mjModel* m, int instance) {
   double period = 1e-3;
   if (read_exact(m, instance, "control_period", &period, 1, 0)) goto fail;
   double steps = round(period / drive->dt);
-  if (steps < 1 || fabs(steps * drive->dt - period) > 1e-6 * period) {
+  if (steps < 1 || steps > 1e9 || fabs(steps * drive->dt - period) > 1e-6 * period) {
     mju_warning("papilio.drive: config 'control_period' (%g s) must be a whole multiple of"
                 " the time step (%g s)", period, drive->dt);
     goto fail;

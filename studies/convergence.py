@@ -23,8 +23,10 @@ included; a softer servo is a change of the model, not an error of the step.
 The butterfly is the preset's (default swallowtail, whose cruise network
 serves the fitness). Prints a table, and writes it as JSON and a figure:
 
-    .venv/bin/python studies/convergence.py [--preset swallowtail] \
-        [--json convergence.json] [--plot docs/figures/convergence.png]
+    .venv/bin/python studies/convergence.py --preset ooe2009 \
+        --json docs/figures/convergence_ooe2009.json --plot docs/figures/convergence.png
+    .venv/bin/python studies/convergence.py --replot docs/figures/convergence_ooe2009.json \
+        --plot docs/figures/convergence.png
 """
 
 from __future__ import annotations
@@ -232,7 +234,7 @@ def study(preset: str, settings: list[Setting], progress=print) -> list[dict]:
     return rows
 
 
-def plot(rows: list[dict], path: pathlib.Path) -> None:
+def plot(rows: list[dict], path: pathlib.Path, preset: str) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -258,6 +260,12 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
         ax.grid(alpha=0.3)
     for ax in axes[:3]:
         ax.set_yscale("log")
+    # the fast mode's bounds (papilio.fast.BOUNDS)
+    for ax, bound in zip(axes, (1.0, 1.0, 1.0)):
+        ax.axhline(bound, color="k", lw=0.8, ls=":")
+    axes[3].axhline(1.05, color="k", lw=0.8, ls=":")
+    fig.suptitle(f"{preset} butterfly: errors against a quarter of the paper's step, same"
+                 " servos (dotted: the fast mode's bounds)", fontsize=10)
     axes[3].axhline(0.95, color="k", lw=0.8, ls=":")
     axes[0].legend(fontsize=7)
     fig.savefig(path, dpi=110)
@@ -268,12 +276,18 @@ def main() -> None:
     parser.add_argument("--preset", default="swallowtail")
     parser.add_argument("--json", type=pathlib.Path)
     parser.add_argument("--plot", type=pathlib.Path)
+    parser.add_argument("--replot", type=pathlib.Path, metavar="JSON",
+                        help="plot the rows of an earlier --json instead of flying")
     args = parser.parse_args()
+    if args.replot:
+        saved = json.loads(args.replot.read_text())
+        plot(saved["rows"], args.plot, saved["preset"])
+        return
     rows = study(args.preset, default_settings())
     if args.json:
         args.json.write_text(json.dumps({"preset": args.preset, "rows": rows}, indent=1))
     if args.plot:
-        plot(rows, args.plot)
+        plot(rows, args.plot, args.preset)
 
 
 if __name__ == "__main__":

@@ -58,6 +58,38 @@ def test_flapping_commands_have_the_python_paths_bits(butterfly, keyframes):
                                                                          acceleration))
 
 
+def test_a_fine_keyframe_table_has_the_python_paths_bits_too(butterfly):
+    phase, angle = flapping.stroke_keyframes(0.4, -1.0, 1.2, per_stroke=200)  # 400 keyframes
+    curve = flapping.FlappingCurve(phase, angle, 10.0)
+    flight = simulation.FlightParams()
+    compiled = drive.with_drive(butterfly, drive.plugin_config(butterfly, curve, flight))
+    time = np.arange(0, 1300) * flight.dt_s
+    got = drive.curve_commands(compiled.model, mujoco.MjData(compiled.model), time)
+    np.testing.assert_array_equal(got[:, 0], curve.angle(time))
+    np.testing.assert_array_equal(got[:, 2], curve.acceleration(time))
+
+
+def test_the_state_offsets_are_the_ones_the_plugin_writes():
+    run_config = config.from_dict({"flight": {"duration_s": 0.05}})
+    butterfly, curve = experiments.build(run_config)
+    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    compiled = drive.CompiledFlights(flights, controllers.ControllerParams(), "literal")
+    record = compiled.run(np.zeros((1, 25)))  # feathering at mid-range: (-5 + 20) / 2 deg
+    m = compiled.butterfly.model
+    sim_state = drive.state_slice(m)
+    data = mujoco.MjData(m)
+    data.qpos[:], data.qvel[:] = flights.initial_qpos(), flights.initial_qvel()
+    data.plugin_state[sim_state.start + drive.WEIGHTS:sim_state.stop] = 0
+    mujoco.mj_forward(m, data)
+    row = data.plugin_state[sim_state]
+    np.testing.assert_allclose(row[drive.COM0], flights._com(flights.initial_qpos()),
+                               atol=1e-15)
+    assert row[drive.FEATHER] == pytest.approx(np.radians(7.5))
+    assert row[drive.STEPS] == 0 and row[drive.STATUS] == 0
+    assert record.steps[0] == 600 and record.final_com_m.shape == (1, 3)
+    assert record.final_pitch_rad[0] != 0
+
+
 def test_a_flapping_only_flight_is_bit_identical():
     run_config = config.from_dict({"flight": {"duration_s": 1.0}})
     python, compiled = _python_and_compiled(run_config)
@@ -78,7 +110,10 @@ def test_the_papers_network_flies_as_in_python():
     # the network's sums and tanh differ from numpy's in the last bits
     np.testing.assert_allclose(compiled.final_com_m, python.final_com_m, atol=1e-9)
     assert compiled.steps.tolist() == python.steps.tolist()
+    assert compiled.terminated == python.terminated
     np.testing.assert_allclose(compiled.score, python.score, rtol=1e-9)
+    np.testing.assert_allclose(compiled.positive_work_j, python.positive_work_j, rtol=1e-9)
+    np.testing.assert_allclose(compiled.net_work_j, python.net_work_j, rtol=1e-9)
 
 
 def test_the_cruise_network_flies_ten_seconds_as_in_python():
@@ -153,7 +188,7 @@ def test_a_flight_that_diverges_is_a_numerical_failure_on_the_same_step():
     python, compiled = _python_and_compiled(run_config)
     assert python.terminated == compiled.terminated == ["numerical_failure"]
     assert compiled.steps.tolist() == python.steps.tolist()
-    assert "speed" in compiled.failure[0]
+    assert compiled.failure == python.failure == ["body speed above 0.5 m/s"]
 
 
 def test_compiled_generations_score_as_the_python_path():
@@ -172,7 +207,8 @@ def test_compiled_generations_score_as_the_python_path():
 @pytest.mark.parametrize("key, value, message", [
     ("weights", "0 " * 24, "config 'weights' must hold 25 numbers"),
     ("weights", "0 " * 24 + "nan", "config 'weights' must hold finite numbers"),
-    ("keyframes", "0 0 0.5 1", "config 'keyframes' must hold 3 to"),
+    ("keyframes", "0 0 0.5 1", "config 'keyframes' must hold 3 to 1000"),
+    ("keyframes", "0 0 " * 1001, "config 'keyframes' must hold 3 to 1000"),
     ("keyframes", "0 0 0.6 1 0.5 0", "phases must increase strictly"),
     ("network", "rnn", "config 'network' must be one of none, paper, mlp"),
     ("control_period", "1.05e-4", "config 'control_period'"),

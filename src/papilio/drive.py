@@ -40,8 +40,8 @@ WEIGHTS = 20
 """Where the network's weights start in the instance's plugin_state."""
 STATUS_REASONS = {0: (simulation.TIME, ""), 1: (simulation.ALTITUDE, ""),
                   2: (simulation.NUMERICAL, "non-finite state"),
-                  3: (simulation.NUMERICAL, "body speed above the divergence speed")}
-"""Termination reason and failure text of each status value."""
+                  3: (simulation.NUMERICAL, "body speed above {speed} m/s")}
+"""Termination reason and failure text of each status value (the Python path's)."""
 FITNESS_NAMES = ("none", *fitness.FITNESSES)
 
 
@@ -188,9 +188,10 @@ def read_state(state: np.ndarray) -> DriveState:
                       final_pitch_rad=state[:, FINAL_PITCH].copy())
 
 
-def reason(status: int) -> tuple[str, str]:
-    """(terminated, failure) of a status value."""
-    return STATUS_REASONS[int(status)]
+def reason(status: int, divergence_speed_m_s: float) -> tuple[str, str]:
+    """(terminated, failure) of a status value, as the Python path words them."""
+    terminated, failure = STATUS_REASONS[int(status)]
+    return terminated, failure.format(speed=divergence_speed_m_s)
 
 
 def check_weights_fit(nweight_state: int, nweight: int) -> None:
@@ -216,8 +217,10 @@ class CompiledFlights:
     The fast path of simulation.Flights.run for flights whose end is all that
     counts (an optimisation's): the record it returns holds no samples, only
     each flight's final state, steps, score, termination and servo work. The
-    flights go a Batch call of MAX_CHUNK_S at a time, with no Python in
-    between; those that ended are left out of the next call.
+    flights go a Batch.rollout call of MAX_CHUNK_S at a time (recording
+    nothing), with no Python in between; those that ended are left out of the
+    next call. A flight whose MuJoCo warning counters rise stops stepping there
+    (as rollout does), a numerical failure, as on the Python path.
 
     Args:
       flights: the Python path's Flights (model, curve, parameters and start).
@@ -273,7 +276,7 @@ class CompiledFlights:
             before = warnings[active].sum(axis=1)
             failed = {}
             try:
-                sim.step(ids=active, nstep=k)
+                sim.rollout(k, record=(), ids=active)
             except mjbatch.SimulationError as error:
                 failed = {int(i): sim.error(int(i)) for i in error.ids}
             step += k
@@ -293,7 +296,8 @@ class CompiledFlights:
         end = read_state(plugin_state[:, self._state])
         for flight in range(n):
             if end.status[flight]:
-                terminated[flight], failure[flight] = reason(end.status[flight])
+                terminated[flight], failure[flight] = reason(end.status[flight],
+                                                             p.divergence_speed_m_s)
         return _record(end, terminated, failure, p.dt_s, model_.nq)
 
 

@@ -24,6 +24,12 @@ last with the 1e4 rad/s servos, whose 1 ms feathering jumps the step barely
 resolves; 0.8 % with 3000 rad/s servos); at FAST_DT_S 0.67 %, 0.74 %,
 0.63 mm and 3.1 % on the ooe2009 butterfly. Six times the paper's step
 breaks the force and vacuum bounds (1.4 %, 1.5 %).
+
+The bounds hold for fixed networks; an optimiser's best network may sit where
+any change of the numerics decides (studies/fast_replay.py: the cruise
+study's fast run keeps 1 % of its H at the paper's dt), so a fast run's
+network is refined at the paper's dt before it is trusted there
+(studies/cruise/refine.toml).
 """
 
 from __future__ import annotations

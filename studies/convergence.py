@@ -33,17 +33,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 import json
-import math
 import pathlib
-import sys
 import time
 
 import mujoco
 import numpy as np
 
-from papilio import config, drive, experiments, fitness, flapping, model, networks, simulation
+from papilio import (analysis, config, controllers, drive, experiments, fitness, model,
+                     networks, simulation)
 
 PAPER_DT_S = 1e-4 / 1.2
 INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -138,20 +136,7 @@ def vacuum_bias(preset: str, setting: Setting, duration_s: float = 0.3) -> float
     f = flights(rc, setting, vacuum=True)
     with np.errstate(invalid="ignore", over="ignore"):
         qpos = f.run(1).qpos[0]
-    if not np.isfinite(qpos).all():
-        return math.nan
-    m, data = f.butterfly.model, mujoco.MjData(f.butterfly.model)
-    root = m.body(model.BODY).id
-    height = np.empty(len(qpos))
-    for i, row in enumerate(qpos):
-        data.qpos[:] = row
-        mujoco.mj_kinematics(m, data)
-        mujoco.mj_comPos(m, data)
-        height[i] = data.subtree_com[root, 2]
-    t = np.arange(len(qpos)) * record_dt
-    fit = np.linalg.lstsq(np.column_stack([np.ones_like(t), t, 0.5 * t**2]), height,
-                          rcond=None)[0]
-    return (fit[2] + model.GRAVITY_M_S2) / model.GRAVITY_M_S2
+    return analysis.free_fall_departure(f.butterfly.model, qpos, record_dt)
 
 
 def cruise_fitness(setting: Setting) -> tuple[float, float]:
@@ -170,8 +155,8 @@ def cruise_fitness(setting: Setting) -> tuple[float, float]:
     score = fitness.make("cruise", rc.flight, rc.cruise, rc.butterfly.total_mass_kg)
     start = time.perf_counter()
     if setting.integrator == "RK4":
-        from papilio import controllers
-        network = controllers.make(rc.controller, weights, f.butterfly.butterfly.feather_range_rad)
+        network = controllers.make(rc.controller, weights,
+                                   f.butterfly.butterfly.feather_range_rad)
         record = f.run(1, network, score=score, sink=simulation.DISCARD, power=True)
     else:
         record = drive.CompiledFlights(f, rc.controller, "cruise", rc.cruise, nthread=1).run(

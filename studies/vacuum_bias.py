@@ -19,7 +19,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from papilio import aero, flapping, model, simulation
+from papilio import aero, analysis, flapping, model, simulation
 
 VACUUM = aero.AeroParams(rho_kg_m3=1e-12)
 """No air to speak of: the aerodynamic force is 1e-12 of its usual size."""
@@ -52,22 +52,10 @@ def bias(dt_s: float, integrator: str = "Euler", duration_s: float = 0.3,
     params = dataclasses.replace(simulation.FlightParams(), duration_s=duration_s, dt_s=dt_s,
                                  record_dt_s=record_steps * dt_s, altitude_limit_m=1e9)
     record = simulation.Flights(butterfly, curve, params, nthread=1).run(1)
-    qpos = record.qpos[0]
-    finite = np.isfinite(qpos).all(axis=1)
-    if not finite.all():
+    value = analysis.free_fall_departure(butterfly.model, record.qpos[0], params.record_dt_s)
+    if np.isnan(value):
         raise SystemExit(f"dt {dt_s:g} s, {integrator}: the flight failed numerically")
-    m, data = butterfly.model, mujoco.MjData(butterfly.model)
-    root = m.body(model.BODY).id  # the free body: its subtree is the whole butterfly
-    height = np.empty(len(qpos))
-    for i, row in enumerate(qpos):
-        data.qpos[:] = row
-        mujoco.mj_kinematics(m, data)
-        mujoco.mj_comPos(m, data)
-        height[i] = data.subtree_com[root, 2]
-    time = np.arange(len(qpos)) * params.record_dt_s
-    fit = np.linalg.lstsq(np.column_stack([np.ones_like(time), time, 0.5 * time**2]), height,
-                          rcond=None)[0]
-    return (fit[2] + model.GRAVITY_M_S2) / model.GRAVITY_M_S2
+    return value
 
 
 def main() -> None:

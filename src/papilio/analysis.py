@@ -121,3 +121,24 @@ def held_body_lift(butterfly: model.ButterflyModel, curve: flapping.FlappingCurv
 def weight_n(butterfly: model.ButterflyModel) -> float:
     """The butterfly's weight, N."""
     return butterfly.butterfly.total_mass_kg * model.GRAVITY_M_S2
+
+
+def free_fall_departure(m: mujoco.MjModel, qpos: np.ndarray, interval_s: float) -> float:
+    """The mean vertical acceleration of the whole butterfly's centre of mass
+    (body and wings) over g, plus 1: 0 for free fall, negative where it falls
+    faster. Fitted as z0 + v0 t + a t^2 / 2 to the states qpos (S, nq), one every
+    interval_s; NaN if any state is not finite."""
+    if not np.isfinite(qpos).all():
+        return math.nan
+    data = mujoco.MjData(m)
+    root = m.body(model.BODY).id  # the free body: its subtree is the whole butterfly
+    height = np.empty(len(qpos))
+    for i, row in enumerate(qpos):
+        data.qpos[:] = row
+        mujoco.mj_kinematics(m, data)
+        mujoco.mj_comPos(m, data)
+        height[i] = data.subtree_com[root, 2]
+    time = np.arange(len(qpos)) * interval_s
+    fit = np.linalg.lstsq(np.column_stack([np.ones_like(time), time, 0.5 * time**2]), height,
+                          rcond=None)[0]
+    return float((fit[2] + model.GRAVITY_M_S2) / model.GRAVITY_M_S2)

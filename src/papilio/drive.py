@@ -6,7 +6,8 @@ keeps the flight's end and sums in ``plugin_state``, so that a model with it
 flaps and flies with its network in MuJoCo's viewer, in ``mujoco.rollout`` or
 in any C host, and a whole flight runs with no Python between its first and
 last step. This module writes the plugin's config from papilio's parameters
-(with_drive) and reads its state (read_state).
+(plugin_config, with_drive, standalone), reads its state (read_state), and
+flies batches on it (CompiledFlights).
 
 The Python path (papilio.simulation with papilio.controllers) stays the
 reference and the place for experiments; the plugin is the fast path, held to
@@ -18,12 +19,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import mujoco
 from mujoco import batch as mjbatch
 import numpy as np
 
 from papilio import _native, controllers, fitness, flapping, model, simulation
+
+if TYPE_CHECKING:
+    from papilio import config
 
 PLUGIN_NAME = "papilio.drive"
 INSTANCE = "drive"
@@ -122,7 +127,8 @@ def with_drive(butterfly: model.ButterflyModel, config: dict[str, str],
 
 
 def standalone(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve,
-               run_config, weights: np.ndarray | None = None) -> model.ButterflyModel:
+               run_config: "config.RunConfig", weights: np.ndarray | None = None
+               ) -> model.ButterflyModel:
     """The butterfly of a run config that flies on its own in any MuJoCo host:
     the drive with the config's network and weights (None: flapping only), the
     run's fitness summed (optimize.fitness, with weights), and the flight's

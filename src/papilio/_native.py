@@ -2,8 +2,9 @@
 
 MuJoCo calls :func:`load_plugin` at ``import mujoco`` through the
 ``mujoco.plugins`` entry point, so any program that imports mujoco can load
-MJCF that uses ``papilio.aero`` or ``papilio.drive``. Only the standard library is imported here:
-this runs while ``mujoco`` itself is still being imported.
+MJCF that uses ``papilio.aero`` or ``papilio.drive``. Only the standard
+library is imported here: this runs while ``mujoco`` itself is still being
+imported.
 """
 
 import ctypes

@@ -14,9 +14,9 @@ from papilio import (aero, config, controllers, drive, evaluation, experiments, 
 
 _ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
            flapping.FlappingError, aero.AeroError, model.ModelError, simulation.SimulationError,
-           optimization.OptimizationError, optimizers.OptimizerError, drive.DriveError, evaluation.ExecutorError,
-           replay.ReplayError, video.VideoError, viewer.ViewerError, gltf.GltfError,
-           trajectory.TrajectoryError, sweep.SweepError, OSError)
+           optimization.OptimizationError, optimizers.OptimizerError, drive.DriveError,
+           evaluation.ExecutorError, replay.ReplayError, video.VideoError, viewer.ViewerError,
+           gltf.GltfError, trajectory.TrajectoryError, sweep.SweepError, OSError)
 
 
 def _positive(text: str) -> float:
@@ -148,11 +148,10 @@ def _fly(args: argparse.Namespace) -> int:
 
 def _optimize(args: argparse.Namespace) -> int:
     if args.resume:
+        given = (args.seed, args.particles, args.iterations, args.optimizer, args.fitness,
+                 args.controller)
         if (args.config or args.preset or args.duration or args.dt or args.start or args.fast
-                or any(
-                value is not None for value in (args.seed, args.particles, args.iterations,
-                                                args.optimizer, args.fitness,
-                                                args.controller))):
+                or any(value is not None for value in given)):
             raise config.ConfigError("--resume continues a run with its own config.toml:"
                                      " give no other settings")
         run_config = config.load(args.resume / experiments.CONFIG)

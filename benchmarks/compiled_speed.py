@@ -31,7 +31,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from papilio import config, controllers, drive, evaluation, experiments, fast, model, simulation
+from papilio import (config, controllers, drive, evaluation, experiments, fast, flapping,
+                     model, simulation)
 
 try:
     from flight_speed import cpu_name
@@ -52,7 +53,7 @@ def bare(run_config: config.RunConfig, with_aero: bool) -> float:
     """Wall time of mujoco.rollout of the flapping-only flight, s."""
     butterfly = model.build(run_config.butterfly, run_config.aero, run_config.servo,
                             timestep_s=run_config.flight.dt_s, with_plugin=with_aero)
-    _, curve = experiments.build(run_config)
+    curve = flapping.FlappingCurve.from_params(run_config.flapping)
     flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
     m, data = butterfly.model, mujoco.MjData(butterfly.model)
     data.qpos[:], data.qvel[:] = flights.initial_qpos(), flights.initial_qvel()

@@ -43,7 +43,7 @@ import numpy as np
 from papilio import (analysis, config, controllers, drive, experiments, fitness, model,
                      networks, simulation)
 
-PAPER_DT_S = 1e-4 / 1.2
+PAPER_DT_S = fitness.PAPER_DT_S
 INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,

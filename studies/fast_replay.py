@@ -15,9 +15,9 @@ import dataclasses
 import json
 import pathlib
 
-from papilio import config, evaluation, experiments, optimization, model
+from papilio import config, evaluation, experiments, fitness, model, optimization
 
-PAPER_DT_S = 1e-4 / 1.2
+PAPER_DT_S = fitness.PAPER_DT_S
 
 
 def replay(run_dir: pathlib.Path) -> dict:

@@ -200,13 +200,6 @@ def reason(status: int, divergence_speed_m_s: float) -> tuple[str, str]:
     return terminated, failure.format(speed=divergence_speed_m_s)
 
 
-def check_weights_fit(nweight_state: int, nweight: int) -> None:
-    """Raise DriveError unless the state holds nweight weights."""
-    if nweight_state != nweight:
-        raise DriveError(f"the model's papilio.drive holds {nweight_state} weights; the"
-                         f" network needs {nweight}")
-
-
 MAX_CHUNK_S = 0.1
 """Physics time between looks at which flights have ended, s: a flight that
 ends runs on at most this long (the plugin holds its sums)."""
@@ -249,7 +242,10 @@ class CompiledFlights:
         self.butterfly = with_drive(flights.butterfly, config)
         self._state = state_slice(self.butterfly.model)
         self.nweight = controller.nweight if controller is not None else 0
-        check_weights_fit(self._state.stop - self._state.start - WEIGHTS, self.nweight)
+        held = self._state.stop - self._state.start - WEIGHTS  # the plugin's own count
+        if held != self.nweight:
+            raise DriveError(f"the model's papilio.drive holds {held} weights; the network"
+                             f" needs {self.nweight}")
 
     def run(self, weights: np.ndarray | None = None, n: int | None = None,
             progress=None) -> simulation.FlightRecord:

@@ -36,10 +36,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from papilio import config
+from papilio import config, fitness
 
-PAPER_DT_S = 1e-4 / 1.2
-FAST_DT_S = 3 * PAPER_DT_S
+FAST_DT_S = 3 * fitness.PAPER_DT_S
 """The fast mode's time step, s (2.5e-4: 4 steps per 1 ms control period)."""
 FAST_SERVO_RAD_S = 3000.0
 """The fast mode's servo natural frequency, rad/s: 48 times the wingbeat's

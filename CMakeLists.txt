@@ -15,7 +15,7 @@ execute_process(
   COMMAND_ERROR_IS_FATAL ANY)
 message(STATUS "MuJoCo: ${MUJOCO_DIR}")
 
-add_library(papilio_aero MODULE csrc/aero_plugin.c csrc/drive_plugin.c)
+add_library(papilio_aero MODULE csrc/aero_plugin.c csrc/drive_plugin.c csrc/wind.c)
 target_include_directories(papilio_aero PRIVATE "${MUJOCO_DIR}/include")
 target_link_libraries(papilio_aero PRIVATE m)
 if(APPLE)

@@ -9,8 +9,9 @@ into qfrc_applied and steps with mj_step1/mj_step2.
 Both fly the paper's flapping-only flight at the paper's dt, with the altitude
 band switched off so that both run every step. The same flight under the
 plugin's quasisteady model (aero.model), with and without its rotational
-force, is timed beside eq. 1's, all alternating, for the cost of a step of
-each. Run:
+force, and eq. 1's in moving air (a 1 - cos gust, 64 modes of turbulence and a
+shear: papilio.wind), are timed beside eq. 1's, all alternating, for the cost
+of a step of each. Run:
 
     .venv/bin/python benchmarks/flight_speed.py [--duration 10] [--repeat 3]
 """
@@ -25,13 +26,17 @@ import time
 import mujoco
 import numpy as np
 
-from papilio import aero, aero_reference, flapping, model, simulation
+from papilio import aero, aero_reference, flapping, model, simulation, wind
 
 
 AERO = {
     "eq1": aero.AeroParams(),
     "quasisteady": aero.AeroParams(model="quasisteady"),
     "quasisteady_rotational": aero.AeroParams(model="quasisteady", rotational=True),
+    "eq1_moving_air": aero.AeroParams(
+        gust=wind.GustParams(kind="1-cos", velocity_m_s=(0.0, 0.5, 0.0)),
+        turbulence=wind.TurbulenceParams(sigma_m_s=0.2),
+        shear=wind.ShearParams(velocity_m_s=(1.0, 0.0, 0.0))),
 }
 """The aerodynamics timed side by side."""
 
@@ -101,6 +106,7 @@ def main() -> None:
     papilio_wall, papilio_com = min(runs["eq1"], key=lambda run: run[0])
     quasisteady_wall = min(wall for wall, _ in runs["quasisteady"])
     rotational_wall = min(wall for wall, _ in runs["quasisteady_rotational"])
+    moving_air_wall = min(wall for wall, _ in runs["eq1_moving_air"])
     naive_wall, naive_com = naive_flight(params)
     steps = params.nstep
     figures = {
@@ -119,6 +125,8 @@ def main() -> None:
         "quasisteady_over_eq1": quasisteady_wall / papilio_wall,
         "quasisteady_rotational_wall_s": rotational_wall,
         "quasisteady_rotational_over_eq1": rotational_wall / papilio_wall,
+        "moving_air_wall_s": moving_air_wall,
+        "moving_air_over_eq1": moving_air_wall / papilio_wall,
         "final_com_difference_m": float(np.linalg.norm(papilio_com - naive_com)),
     }
     print(f"{args.duration:g} s flight, {steps} steps of {params.dt_s:.4g} s, one thread")
@@ -132,6 +140,8 @@ def main() -> None:
           f" {figures['quasisteady_over_eq1']:.2f}x eq. 1's step)")
     print(f"  ... with its rotational force: {rotational_wall:8.3f} s"
           f"  ({figures['quasisteady_rotational_over_eq1']:.2f}x eq. 1's step)")
+    print(f"  eq. 1 in moving air (gust, 64-mode turbulence, shear): {moving_air_wall:8.3f} s"
+          f"  ({figures['moving_air_over_eq1']:.2f}x eq. 1's step)")
     print(f"  final centre of mass, papilio vs naive: {figures['final_com_difference_m']:.2e} m"
           " apart (the same forces to 1e-12; a tumbling flight amplifies round-off)")
     if args.json:

@@ -68,6 +68,17 @@
 //         Sane & Dickinson 2002's theory for rotation about the quarter chord
 //   added_mass "on" or "off" (quasisteady)    default off
 //   chord mean chord of every sheet, m        default each sheet's own
+//   gust  "none", "1-cos" or "sharp-edged"     default none
+//   gust_time "start duration", s               (with a gust)
+//   gust_velocity "vx vy vz", peak, m/s, world (with a gust)
+//   turbulence "sigma L": m/s per component, m  default none (sigma 0)
+//   turbulence_seed  integer >= 0 of its modes  default 0
+//   turbulence_modes how many, 1..4096          default 64
+//   shear "ux uy uz z_ref z0": the log law's velocity at height z_ref above
+//         the ground z = 0 (m/s, world; m) and its roughness length z0 (m)
+//                                               default none
+// The wind, gust, turbulence and shear add up (wind.h). Each body's panels
+// feel the air's velocity at the body's frame origin at the step's time.
 //
 // Besides the plugin, the library exports papilio_aero_npanel and
 // papilio_aero_panels so that Python can read every panel's force for a state.
@@ -78,6 +89,8 @@
 #include <string.h>
 
 #include <mujoco/mujoco.h>
+
+#include "wind.h"
 
 #if defined(_WIN32)
 #define PAPILIO_EXPORT __declspec(dllexport)
@@ -159,7 +172,8 @@ typedef struct {
   int model;        // MODEL_*
   double rho;
   double cd;
-  double wind[3];
+  Wind wind;        // the air's velocity in time and space
+  int uniform_wind; // wind_is_uniform(&wind): every geom feels wind.uniform
   double lift[4];   // C_L(a) = lift[0] + lift[1] sin(lift[2] a - lift[3]), degrees
   double drag[4];   // C_D(a) = drag[0] - drag[1] cos(drag[2] a - drag[3]), degrees
   int rotational;   // quasisteady: the rotational force is on
@@ -181,8 +195,10 @@ typedef struct {
 
 #define NPACKED 7
 
-static const char* kAttributes[] = {"model", "rho",  "cd",         "wind", "lift",
-                                    "drag",  "rotational", "crot", "added_mass", "chord"};
+static const char* kAttributes[] = {
+    "model", "rho",  "cd",         "wind",           "lift",           "drag",
+    "rotational", "crot", "added_mass", "chord", "gust", "gust_time", "gust_velocity",
+    "turbulence", "turbulence_seed", "turbulence_modes", "shear"};
 
 // ---------------------------------------------------------------- config
 
@@ -235,6 +251,77 @@ static int read_switch(const mjModel* m, int instance, const char* key) {
   if (strcmp(text, "on") == 0) return 1;
   mju_warning("papilio.aero: config '%s' must be on or off, got '%s'", key, text);
   return -1;
+}
+
+// A whole number in [low, high] from one number of config key (absent: keeps
+// *out); 0, or -1 with a warning.
+static int read_whole(const mjModel* m, int instance, const char* key, double low,
+                      double high, double* out) {
+  if (read_numbers(m, instance, key, out, 1)) return -1;
+  if (*out != floor(*out) || *out < low || *out > high) {
+    mju_warning("papilio.aero: config '%s' must be a whole number from %.0f to %.0f, got %g",
+                key, low, high, *out);
+    return -1;
+  }
+  return 0;
+}
+
+// The gust, turbulence and shear attributes into wind (its uniform part is
+// "wind"); 0, or -1 with a warning naming the key.
+static int read_wind(const mjModel* m, int instance, Wind* wind) {
+  const char* gust = mj_getPluginConfig(m, instance, "gust");
+  wind->gust = GUST_NONE;
+  if (gust && gust[0] && strcmp(gust, "none") != 0) {
+    if (strcmp(gust, "1-cos") == 0) {
+      wind->gust = GUST_ONE_MINUS_COS;
+    } else if (strcmp(gust, "sharp-edged") == 0) {
+      wind->gust = GUST_SHARP_EDGED;
+    } else {
+      mju_warning("papilio.aero: config 'gust' must be none, 1-cos or sharp-edged, got '%s'",
+                  gust);
+      return -1;
+    }
+    double time[2] = {0, -1};
+    if (read_numbers(m, instance, "gust_time", time, 2) ||
+        read_numbers(m, instance, "gust_velocity", wind->gust_velocity, 3)) {
+      return -1;
+    }
+    if (time[1] <= 0) {
+      mju_warning("papilio.aero: a gust needs config 'gust_time' \"start duration\" (s) with a"
+                  " duration > 0 s, got duration %g", time[1]);
+      return -1;
+    }
+    wind->gust_start = time[0];
+    wind->gust_duration = time[1];
+  }
+  double turbulence[2] = {0, 1}, seed = 0, nmode = 64;
+  if (read_numbers(m, instance, "turbulence", turbulence, 2) ||
+      read_whole(m, instance, "turbulence_seed", 0, 9007199254740991.0, &seed) ||
+      read_whole(m, instance, "turbulence_modes", 1, WIND_MAX_MODES, &nmode)) {
+    return -1;
+  }
+  if (turbulence[0] < 0 || turbulence[1] <= 0) {
+    mju_warning("papilio.aero: config 'turbulence' must be \"sigma L\" with sigma >= 0 m/s"
+                " and L > 0 m, got '%g %g'", turbulence[0], turbulence[1]);
+    return -1;
+  }
+  if (turbulence[0] > 0) {
+    wind->nmode = (int)nmode;
+    wind->mode = (double*)malloc(sizeof(double) * 7 * wind->nmode);
+    if (!wind->mode) return -1;
+    wind_modes(turbulence[0], turbulence[1], (uint64_t)seed, wind->nmode, wind->mode);
+  }
+  double shear[5] = {0, 0, 0, 1, 0.03};
+  if (read_numbers(m, instance, "shear", shear, 5)) return -1;
+  if (shear[3] <= 0 || shear[4] <= 0 || shear[4] >= shear[3]) {
+    mju_warning("papilio.aero: config 'shear' must be \"ux uy uz z_ref z0\" with"
+                " 0 < z0 < z_ref (m), got z_ref %g, z0 %g", shear[3], shear[4]);
+    return -1;
+  }
+  for (int j = 0; j < 3; j++) wind->shear[j] = shear[j];
+  wind->shear_height = shear[3];
+  wind->shear_roughness = shear[4];
+  return 0;
 }
 
 // The coefficient tables: C(a(t)), a = 2 atan(t), as TABLE_N cubic Hermite
@@ -408,6 +495,7 @@ static void aero_free(Aero* aero) {
   free(aero->packed);
   free(aero->wrench);
   free(aero->table);
+  free(aero->wind.mode);
   for (int k = 0; k < NSHEET; k++) free(aero->sheet[k]);
   free(aero);
 }
@@ -428,7 +516,8 @@ static Aero* aero_build(const mjModel* m, int instance) {
       read_numbers(m, instance, "chord", &aero->chord, 1) ||
       read_numbers(m, instance, "rho", &aero->rho, 1) ||
       read_numbers(m, instance, "cd", &aero->cd, 1) ||
-      read_numbers(m, instance, "wind", aero->wind, 3) ||
+      read_numbers(m, instance, "wind", aero->wind.uniform, 3) ||
+      read_wind(m, instance, &aero->wind) ||
       read_numbers(m, instance, "lift", aero->lift, 4) ||
       read_numbers(m, instance, "drag", aero->drag, 4)) {
     aero_free(aero);
@@ -457,6 +546,7 @@ static Aero* aero_build(const mjModel* m, int instance) {
     aero_free(aero);
     return NULL;
   }
+  aero->uniform_wind = wind_is_uniform(&aero->wind);
   if (aero->model == MODEL_QUASISTEADY) {
     aero->table = (double*)malloc(sizeof(double) * 8 * TABLE_N);
     if (!aero->table) {
@@ -585,19 +675,29 @@ static inline void mul(double out[3], const double* R, const double v[3]) {
   out[2] = R[6] * v[0] + R[7] * v[1] + R[8] * v[2];
 }
 
+// The air's velocity (world) that the panels of the body with frame origin
+// `origin` feel: the wind at that origin at the step's time.
+static void body_air(const mjData* d, const Aero* aero, const mjtNum* origin, double air[3]) {
+  if (aero->uniform_wind) {
+    for (int j = 0; j < 3; j++) air[j] = aero->wind.uniform[j];
+  } else {
+    wind_velocity(&aero->wind, d->time, origin, air);
+  }
+}
+
 // Velocity of geom g's frame relative to the air and its angular velocity,
 // both in the geom frame, for a body moving with body_vel ([angular, linear]
-// at its frame origin, world). Also returns the geom origin's offset from the
-// body origin (world) in arm.
-static void geom_velocity(const mjData* d, const Aero* aero, int g,
-                          const mjtNum* origin, const mjtNum body_vel[6],
+// at its frame origin, world) in air moving at air (world). Also returns the
+// geom origin's offset from the body origin (world) in arm.
+static void geom_velocity(const mjData* d, int g, const mjtNum* origin,
+                          const mjtNum body_vel[6], const double air[3],
                           double v_geom[3], double w_geom[3], double arm[3]) {
   const double* R = d->geom_xmat + 9 * g;
   const double* gpos = d->geom_xpos + 3 * g;
   double spin[3], v_world[3];
   for (int j = 0; j < 3; j++) arm[j] = gpos[j] - origin[j];
   cross3(spin, body_vel, arm);
-  for (int j = 0; j < 3; j++) v_world[j] = body_vel[3 + j] + spin[j] - aero->wind[j];
+  for (int j = 0; j < 3; j++) v_world[j] = body_vel[3 + j] + spin[j] - air[j];
   mul_transpose(v_geom, R, v_world);
   mul_transpose(w_geom, R, body_vel);
 }
@@ -814,6 +914,7 @@ static void aero_apply(const mjModel* m, mjData* d, int instance, const Aero* ae
   const double k = 0.5 * aero->rho * aero->cd;
   double* wrench = aero->wrench;
   mjtNum body_vel[6];  // of the group's body: [angular, linear] at its origin
+  double air[3];       // the air's velocity there
   int current = -1;
   mjtNum* state = has_state(aero) ? d->plugin_state + m->plugin_stateadr[instance] : NULL;
   int mode = state ? state_mode(state, d->time) : STATE_SAME;
@@ -824,9 +925,10 @@ static void aero_apply(const mjModel* m, mjData* d, int instance, const Aero* ae
     if (group->body != current) {
       current = group->body;
       mj_objectVelocity(m, d, mjOBJ_XBODY, aero->body[current], body_vel, 0);
+      body_air(d, aero, origin, air);
     }
     double v_geom[3], w_geom[3], arm[3];
-    geom_velocity(d, aero, group->geom, origin, body_vel, v_geom, w_geom, arm);
+    geom_velocity(d, group->geom, origin, body_vel, air, v_geom, w_geom, arm);
 
     double force[3] = {0, 0, 0}, torque[3] = {0, 0, 0};
     if (aero->model == MODEL_QUASISTEADY && group->two_sided) {
@@ -896,10 +998,12 @@ static void aero_rows(const mjModel* m, const mjData* d, int instance, const Aer
     const Group* group = aero->group + gi;
     int b = aero->body[group->body], g = group->geom;
     mjtNum body_vel[6];
+    double air[3];
     mj_objectVelocity(m, d, mjOBJ_XBODY, b, body_vel, 0);
+    body_air(d, aero, d->xpos + 3 * b, air);
     const double* R = d->geom_xmat + 9 * g;
     double v_geom[3], w_geom[3], arm[3], rate[6] = {0, 0, 0, 0, 0, 0};
-    geom_velocity(d, aero, g, d->xpos + 3 * b, body_vel, v_geom, w_geom, arm);
+    geom_velocity(d, g, d->xpos + 3 * b, body_vel, air, v_geom, w_geom, arm);
     if (current) {
       for (int j = 0; j < 6; j++) rate[j] = state[2 + NSLOT_STATE * group->slot + 6 + j];
     }
@@ -1016,6 +1120,22 @@ mjPLUGIN_LIB_INIT(papilio_aero) {
   plugin.reset = aero_reset;
   plugin.compute = aero_compute;
   mjp_registerPlugin(&plugin);
+}
+
+// The air's velocity (m/s, world) that instance's geoms feel at time t (s) and
+// world position pos (m), into out. Returns 0, or -1 if instance is not a
+// papilio.aero instance of d.
+PAPILIO_EXPORT int papilio_aero_wind(const mjModel* m, const mjData* d, int instance,
+                                     double t, const double* pos, double* out) {
+  if (papilio_aero_npanel(m, d, instance) < 0) return -1;
+  wind_velocity(&((const Aero*)d->plugin_data[instance])->wind, t, pos, out);
+  return 0;
+}
+
+// The turbulence modes that a config draws (wind.h), for papilio.wind's check.
+PAPILIO_EXPORT void papilio_wind_modes(double sigma, double length, double seed, int nmode,
+                                       double* mode) {
+  wind_modes(sigma, length, (uint64_t)seed, nmode, mode);
 }
 
 // Columns of a row of papilio_aero_panels (Python sizes its buffer with it).

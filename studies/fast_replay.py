@@ -1,9 +1,10 @@
 """How much of a fast-mode optimisation's H survives at the paper's time step.
 
 Flies an optimize run's best network once more on the Python path: with the
-run's own settings, at the paper's dt with the run's servos, and in the
-paper-dt mode (the paper's dt and papilio's default 1e4 rad/s servos), and
-prints H of each against the optimiser's best:
+run's own settings, at the paper's dt with the run's servos, in the paper-dt
+mode (the paper's dt and papilio's default 1e4 rad/s servos), and converged
+(a quarter of the paper's dt, the default servos), and prints H of each
+against the optimiser's best:
 
     .venv/bin/python studies/fast_replay.py RUN_DIR [RUN_DIR ...] [--json FILE]
 """
@@ -31,6 +32,9 @@ def replay(run_dir: pathlib.Path) -> dict:
             run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S)),
         "paper-dt mode": dataclasses.replace(
             run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S),
+            servo=model.ServoParams()),
+        "converged (paper dt / 4)": dataclasses.replace(
+            run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S / 4),
             servo=model.ServoParams()),
     }
     result = {"run": str(run_dir), "fitness": variant, "optimiser_best_H": best}

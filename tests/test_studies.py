@@ -90,4 +90,4 @@ def test_a_fast_runs_best_network_replays_on_the_python_path(tmp_path):
     result = fast_replay.replay(run)
     # the optimiser flew the compiled path; the replay flies Python's: the same H
     assert result["own settings"]["ratio"] == pytest.approx(1.0, abs=1e-9)
-    assert {"paper dt, the run's servos", "paper-dt mode"} <= set(result)
+    assert {"paper dt, the run's servos", "paper-dt mode", "converged (paper dt / 4)"} <= set(result)

@@ -57,6 +57,12 @@ def library() -> ctypes.CDLL:
     lib.papilio_drive_curve.argtypes = [
             ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_void_p]
     lib.papilio_drive_weights_offset.restype = ctypes.c_int
+    lib.papilio_aero_wind.restype = ctypes.c_int
+    lib.papilio_aero_wind.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+                                      ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p]
+    lib.papilio_wind_modes.restype = None
+    lib.papilio_wind_modes.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                       ctypes.c_int, ctypes.c_void_p]
     _library = lib
     return lib
 

@@ -14,7 +14,7 @@ import math
 import mujoco
 import numpy as np
 
-from papilio import _native
+from papilio import _native, wind
 
 PLUGIN_NAME = "papilio.aero"
 MODELS = ("eq1", "quasisteady")
@@ -68,6 +68,17 @@ class AeroParams:
     """Mean chord c of every sheet for the two terms above, m. 0: for papilio's
     butterfly, the wing's area over its length; in the plugin alone, each
     sheet's area over its bounding box's longest side. Assumption."""
+    gust: wind.GustParams = wind.GustParams()
+    """A discrete gust on top of wind_m_s (config section [gust]). Assumption: none."""
+    turbulence: wind.TurbulenceParams = wind.TurbulenceParams()
+    """Continuous turbulence (config section [turbulence]). Assumption: none."""
+    shear: wind.ShearParams = wind.ShearParams()
+    """A wind shear with height (config section [shear]). Assumption: none."""
+
+    @property
+    def airflow(self) -> wind.Wind:
+        """The air's whole motion: wind_m_s and the three fields."""
+        return wind.Wind(tuple(self.wind_m_s), self.gust, self.turbulence, self.shear)
 
     def validate(self) -> None:
         if self.model not in MODELS:
@@ -98,6 +109,10 @@ class AeroParams:
         if self.model != "quasisteady" and (self.rotational or self.added_mass):
             raise AeroError("aero.rotational and aero.added_mass are terms of the quasisteady"
                             f" model; aero.model is {self.model!r}")
+        try:
+            self.airflow.validate()
+        except wind.WindError as error:
+            raise AeroError(str(error)) from None
 
     def plugin_config(self) -> dict[str, str]:
         """The plugin instance's config attributes (MJCF <config key value>)."""
@@ -114,6 +129,7 @@ class AeroParams:
                 config["added_mass"] = "on"
             if (self.rotational or self.added_mass) and self.chord_m > 0:
                 config["chord"] = repr(float(self.chord_m))
+        config.update(self.airflow.plugin_config())
         return config
 
 

@@ -164,6 +164,23 @@ _SECTIONS: dict[str, dict[str, _Converter]] = {
         "added_mass": _plain("added_mass", _boolean),
         "chord_m": _plain("chord_m", _number),
     },
+    "gust": {
+        "kind": _plain("kind", _string),
+        "start_s": _plain("start_s", _number),
+        "duration_s": _plain("duration_s", _number),
+        "velocity_m_s": _plain("velocity_m_s", lambda v: _numbers(v, 3), list),
+    },
+    "turbulence": {
+        "sigma_m_s": _plain("sigma_m_s", _number),
+        "length_scale_m": _plain("length_scale_m", _number),
+        "seed": _plain("seed", _integer),
+        "modes": _plain("modes", _integer),
+    },
+    "shear": {
+        "velocity_m_s": _plain("velocity_m_s", lambda v: _numbers(v, 3), list),
+        "reference_height_m": _plain("reference_height_m", _number),
+        "roughness_m": _plain("roughness_m", _number),
+    },
     "servo": {
         "natural_frequency_rad_s": _plain("natural_frequency_rad_s", _number),
         "damping_ratio": _plain("damping_ratio", _number),
@@ -216,6 +233,17 @@ _SECTIONS: dict[str, dict[str, _Converter]] = {
 }
 
 
+_NESTED = {"gust": "aero", "turbulence": "aero", "shear": "aero"}
+"""Sections whose parameters are a field of another section's (aero.gust, ...)."""
+
+
+def _section(config: RunConfig, section: str) -> Any:
+    """The parameters of a config section."""
+    if section in _NESTED:
+        return getattr(getattr(config, _NESTED[section]), section)
+    return getattr(config, section)
+
+
 def from_dict(table: dict[str, Any], base: RunConfig | None = None) -> RunConfig:
     """A RunConfig from a TOML-shaped dict; keys not given keep base's values.
 
@@ -245,7 +273,7 @@ def from_dict(table: dict[str, Any], base: RunConfig | None = None) -> RunConfig
 def _apply(table: dict[str, Any], base: RunConfig) -> RunConfig:
     """base with the sections of table applied (the 'preset' key aside), unvalidated."""
     values: dict[str, Any] = {}
-    current = {section: getattr(base, section) for section in _SECTIONS}
+    current = {section: _section(base, section) for section in _SECTIONS}
     for section, converters in _SECTIONS.items():
         given = table.get(section, {})
         if not isinstance(given, dict):
@@ -261,6 +289,8 @@ def _apply(table: dict[str, Any], base: RunConfig) -> RunConfig:
             except TypeError as error:
                 raise ConfigError(f"{section}.{key} must be {error}, got {value!r}") from None
         values[section] = dataclasses.replace(current[section], **changes)
+    for section, owner in _NESTED.items():
+        values[owner] = dataclasses.replace(values[owner], **{section: values.pop(section)})
     return dataclasses.replace(base, **values)
 
 
@@ -268,7 +298,7 @@ def to_dict(config: RunConfig) -> dict[str, Any]:
     """The TOML-shaped dict of config: every key, so a run can be repeated."""
     table: dict[str, Any] = {"preset": config.preset}
     for section, converters in _SECTIONS.items():
-        params = getattr(config, section)
+        params = _section(config, section)
         table[section] = {key: dump(getattr(params, field))
                           for key, (field, _, dump) in converters.items()}
     return table

@@ -27,9 +27,10 @@ breaks the force and vacuum bounds (1.4 %, 1.5 %).
 
 The bounds hold for fixed networks; an optimiser's best network may sit where
 any change of the numerics decides (studies/fast_replay.py: the cruise
-study's fast run keeps 1 % of its H at the paper's dt), so a fast run's
-network is refined at the paper's dt before it is trusted there
-(studies/cruise/refine.toml).
+study's fast run keeps 1 % of its H at the paper's dt). That is the
+optimiser's doing, not the step's: a network refined at the paper's dt
+(studies/cruise/refine.toml) falls off its own cliff at a quarter of it
+(README "Fast mode"), so check a network at a smaller step before trusting it.
 """
 
 from __future__ import annotations

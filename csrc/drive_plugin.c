@@ -7,17 +7,17 @@
 // callback, which adds no force), the plugin writes the butterfly's four servo
 // commands into ctrl:
 //
-//   - flapping (both wings): the feed-forward command of the flapping curve,
+//   - flapping (each wing): the feed-forward command of the flapping curve,
 //       ctrl = q_d + (2 zeta / wn) q_d' + q_d'' / wn^2,
 //     where q_d(t) is a periodic shape-preserving cubic (PCHIP) through the
 //     keyframes, wrapped over one wingbeat, and wn, zeta the servos' natural
 //     frequency and damping ratio; the network may modulate q_d to
 //     q_c + a (q_d - q_c) + d (amplitude factor a, offset d, q_c the middle of
-//     the curve's range), a and d ramped linearly over each control period
-//     from their old values to the new ones;
-//   - feathering (both wings): the network's output, clipped to the
-//     feathering joint's range, held over each control period (0 without a
-//     network).
+//     the curve's range), for both wings or each on its own, a and d ramped
+//     linearly over each control period from their old values to the new ones;
+//   - feathering (each wing): the network's output, for both wings or each on
+//     its own, clipped to the feathering joint's range, held over each control
+//     period (0 without a network).
 //
 // The network ("network" paper or mlp) runs at the start of every control
 // period on the state of that moment: inputs (each divided by its scale)
@@ -49,10 +49,11 @@
 //   1 steps flown, 2 score (fitness sum), 3 positive work J, 4 net work J,
 //   5-7 body centre of mass at the start (world, m),
 //   8-10 centre of mass at the last counted step, relative to the start (m),
-//   11 body pitch there (rad), 12 feathering command (rad),
-//   13-14 amplitude factor from, to; 15-16 offset from, to (rad),
-//   17 last control step, 18 last counted step, 19 started (1 after time 0),
-//   20... the network's weights (nweight).
+//   11 body pitch there (rad), 12-13 feathering command, left and right (rad),
+//   14-17 amplitude factor: left from, to; right from, to;
+//   18-21 offset (rad): left from, to; right from, to,
+//   22 last control step, 23 last counted step, 24 started (1 after time 0),
+//   25... the network's weights (nweight).
 //
 // Config attributes (all numbers SI, angles in rad):
 //   keyframes        "phase angle ..." of one wingbeat, phases in [0, 1)  required
@@ -65,9 +66,12 @@
 //   network          none, paper or mlp                              default none
 //   layers           units per layer, inputs to outputs (mlp; paper: 4 4 1)
 //   inputs           mlp inputs: pitch altitude flap flap_state forward_velocity
-//                    vertical_velocity pitch_rate
+//                    vertical_velocity pitch_rate roll roll_rate yaw_rate
 //   scales           one scale per input (its unit)
-//   outputs          mlp outputs: feathering flap_offset flap_amplitude
+//   outputs          mlp outputs: feathering flap_offset flap_amplitude, each for
+//                    both wings, or per side: feathering_left feathering_right
+//                    flap_offset_left flap_offset_right flap_amplitude_left
+//                    flap_amplitude_right (not a shared one and its sides)
 //   offset_range     "low high" of flap_offset, rad          default "-0.349 0.349"
 //   amplitude_range  "low high" of flap_amplitude            default "0.7 1.1"
 //   weights          the network's weights (layer by layer: matrix row-major, biases)
@@ -98,10 +102,10 @@ enum {
   STATE_COM0,
   STATE_FINAL_COM = STATE_COM0 + 3,
   STATE_FINAL_PITCH = STATE_FINAL_COM + 3,
-  STATE_FEATHER,
-  STATE_AMPLITUDE,   // from, to
-  STATE_OFFSET = STATE_AMPLITUDE + 2,  // from, to
-  STATE_LAST_CONTROL = STATE_OFFSET + 2,
+  STATE_FEATHER,     // left, right
+  STATE_AMPLITUDE = STATE_FEATHER + 2,  // left from, to; right from, to
+  STATE_OFFSET = STATE_AMPLITUDE + 4,   // the same
+  STATE_LAST_CONTROL = STATE_OFFSET + 4,
   STATE_LAST_STEP,
   STATE_STARTED,
   STATE_WEIGHTS,
@@ -111,14 +115,20 @@ enum { FLYING = 0, LEFT_BAND = 1, NON_FINITE = 2, TOO_FAST = 3 };
 enum { NET_NONE = 0, NET_PAPER, NET_MLP };
 enum { FIT_NONE = 0, FIT_LITERAL, FIT_CORRECTED, FIT_CRUISE };
 enum { IN_PITCH = 0, IN_ALTITUDE, IN_FLAP, IN_FLAP_STATE, IN_FORWARD, IN_VERTICAL,
-       IN_PITCH_RATE, NINPUT_KIND };
-enum { OUT_FEATHERING = 0, OUT_OFFSET, OUT_AMPLITUDE, NOUTPUT_KIND };
+       IN_PITCH_RATE, IN_ROLL, IN_ROLL_RATE, IN_YAW_RATE, NINPUT_KIND };
+// the three kinds of output, then each kind per side (left, right)
+enum { OUT_FEATHERING = 0, OUT_OFFSET, OUT_AMPLITUDE, NKIND, NOUTPUT_KIND = NKIND * 3 };
 
 static const char* kInputNames[NINPUT_KIND] = {
     "pitch", "altitude", "flap", "flap_state", "forward_velocity", "vertical_velocity",
-    "pitch_rate"};
-static const char* kOutputNames[NOUTPUT_KIND] = {"feathering", "flap_offset",
-                                                 "flap_amplitude"};
+    "pitch_rate", "roll", "roll_rate", "yaw_rate"};
+static const char* kOutputNames[NOUTPUT_KIND] = {
+    "feathering", "flap_offset", "flap_amplitude", "feathering_left", "feathering_right",
+    "flap_offset_left", "flap_offset_right", "flap_amplitude_left", "flap_amplitude_right"};
+
+// The kind (OUT_*) of an output and its side: 0 left, 1 right, -1 both.
+static int output_kind(int output) { return output < NKIND ? output : (output - NKIND) / 2; }
+static int output_side(int output) { return output < NKIND ? -1 : (output - NKIND) % 2; }
 
 #define MAX_LAYERS 16
 #define MAX_UNITS 1024
@@ -500,6 +510,17 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
     drive->noutput = read_names(m, instance, "outputs", kOutputNames, NOUTPUT_KIND,
                                 drive->output, NOUTPUT_KIND);
     if (drive->noutput < 0) return -1;
+    for (int a = 0; a < drive->noutput; a++) {
+      for (int b = 0; b < drive->noutput; b++) {
+        if (output_side(drive->output[a]) < 0 && output_side(drive->output[b]) >= 0 &&
+            output_kind(drive->output[a]) == output_kind(drive->output[b])) {
+          mju_warning("papilio.drive: config 'outputs' names '%s' for both wings and '%s' for"
+                      " one: choose one of the two", kOutputNames[drive->output[a]],
+                      kOutputNames[drive->output[b]]);
+          return -1;
+        }
+      }
+    }
     if (drive->ninput != sizes[0] || drive->noutput != sizes[nsize - 1]) {
       mju_warning("papilio.drive: config 'layers' must start with the number of 'inputs' (%d)"
                   " and end with the number of 'outputs' (%d)", drive->ninput,
@@ -548,14 +569,14 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
                                     {amplitude[0], 1.0, amplitude[1]}};
   drive->modulates = 0;
   for (int o = 0; o < drive->noutput; o++) {
-    const double* r = ranges[drive->output[o]];
+    const double* r = ranges[output_kind(drive->output[o])];
     drive->low[o] = r[0];
     drive->nominal[o] = r[1];
     drive->high[o] = r[2];
     drive->half[o] = (r[2] - r[0]) / 2;
     drive->shift[o] = atanh((2 * r[1] - r[0] - r[2]) / (r[2] - r[0]));
     drive->tanh_shift[o] = tanh(drive->shift[o]);
-    if (drive->output[o] != OUT_FEATHERING) drive->modulates = 1;
+    if (output_kind(drive->output[o]) != OUT_FEATHERING) drive->modulates = 1;
   }
   // the config's weights are checked here (reset copies them into the state)
   const char* weights = mj_getPluginConfig(m, instance, "weights");
@@ -684,13 +705,20 @@ static double body_pitch(const mjtNum* quat) {
   return atan2(nz, hypot(nx, ny));
 }
 
+// Roll, right wing down positive (papilio.simulation.body_roll).
+static double body_roll(const mjtNum* quat) {
+  double w = quat[0], x = quat[1], y = quat[2], z = quat[3];
+  return atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y));
+}
+
 // Run the network on the data's state; store its outputs in state.
 static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtNum* state,
                     double time) {
   Drive* drive = (Drive*)drive0;  // scratch only
   const mjtNum* qpos = d->qpos;
   const mjtNum* qvel = d->qvel;
-  double feathering = 0.0, amplitude = 1.0, offset = 0.0;
+  // per side (left, right), as papilio.controllers.MLPController sets them
+  double feathering[2] = {0.0, 0.0}, amplitude[2] = {1.0, 1.0}, offset[2] = {0.0, 0.0};
   if (drive->network != NET_NONE) {
     double com[3];
     body_com(drive, qpos, com);
@@ -709,6 +737,9 @@ static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtN
     value[IN_FORWARD] = v[0] + moved[0];
     value[IN_VERTICAL] = v[2] + moved[2];
     value[IN_PITCH_RATE] = -v[4];  // body y points left: nose up is negative about it
+    value[IN_ROLL] = body_roll(qpos + drive->qpos_free + 3);
+    value[IN_ROLL_RATE] = v[3];
+    value[IN_YAW_RATE] = v[5];
 
     double* in = drive->scratch[0];
     double* out = drive->scratch[1];
@@ -739,21 +770,32 @@ static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtN
                                                   - drive->tanh_shift[o]);
         y = fmin(fmax(y, drive->low[o]), drive->high[o]);
       }
-      if (drive->output[o] == OUT_FEATHERING) feathering = y;
-      if (drive->output[o] == OUT_OFFSET) offset = y;
-      if (drive->output[o] == OUT_AMPLITUDE) amplitude = y;
+      int kind = output_kind(drive->output[o]), side = output_side(drive->output[o]);
+      double* target = kind == OUT_FEATHERING ? feathering
+                       : kind == OUT_OFFSET   ? offset
+                                              : amplitude;
+      if (side < 0) {
+        target[0] = target[1] = y;
+      } else {
+        target[side] = y;
+      }
     }
   }
-  state[STATE_FEATHER] = fmin(fmax(feathering, drive->feather_low), drive->feather_high);
-  // the stroke kept inside the flapping joint (papilio.simulation._FlapModulation)
-  amplitude = fmin(fmax(amplitude, 0.0), drive->amplitude_max);
-  double reach = amplitude * drive->half_stroke;
-  offset = fmin(fmax(offset, drive->flap_low - drive->centre + reach),
-                drive->flap_high - drive->centre - reach);
-  state[STATE_AMPLITUDE] = state[STATE_AMPLITUDE + 1];
-  state[STATE_AMPLITUDE + 1] = amplitude;
-  state[STATE_OFFSET] = state[STATE_OFFSET + 1];
-  state[STATE_OFFSET + 1] = offset;
+  for (int side = 0; side < 2; side++) {
+    state[STATE_FEATHER + side] = fmin(fmax(feathering[side], drive->feather_low),
+                                       drive->feather_high);
+    // the stroke kept inside the flapping joint (papilio.simulation._FlapModulation)
+    double a = fmin(fmax(amplitude[side], 0.0), drive->amplitude_max);
+    double reach = a * drive->half_stroke;
+    double d_ = fmin(fmax(offset[side], drive->flap_low - drive->centre + reach),
+                     drive->flap_high - drive->centre - reach);
+    mjtNum* a_state = state + STATE_AMPLITUDE + 2 * side;
+    mjtNum* d_state = state + STATE_OFFSET + 2 * side;
+    a_state[0] = a_state[1];
+    a_state[1] = a;
+    d_state[0] = d_state[1];
+    d_state[1] = d_;
+  }
 }
 
 static void drive_start(const mjModel* m, const mjData* d, const Drive* drive,
@@ -761,7 +803,7 @@ static void drive_start(const mjModel* m, const mjData* d, const Drive* drive,
   for (int i = 0; i < STATE_WEIGHTS; i++) state[i] = 0;
   body_com(drive, d->qpos, state + STATE_COM0);
   state[STATE_FINAL_PITCH] = body_pitch(d->qpos + drive->qpos_free + 3);
-  state[STATE_AMPLITUDE] = state[STATE_AMPLITUDE + 1] = 1.0;
+  for (int i = 0; i < 4; i++) state[STATE_AMPLITUDE + i] = 1.0;
   state[STATE_LAST_CONTROL] = -1;
   state[STATE_STARTED] = 1;
 }
@@ -780,24 +822,27 @@ static void drive_compute(const mjModel* m, mjData* d, int instance, int capabil
   }
   double time = step * drive->dt, curve[3];
   curve_at(drive, time, curve);
-  double flap;
-  if (!drive->modulates) {
-    flap = feedforward(drive, curve[0], curve[1], curve[2]);
-  } else {  // the ramp of papilio.simulation._FlapModulation.commands
-    double ramp = within / (double)drive->control_steps;
-    double period = drive->control_steps * drive->dt;
-    double a0 = state[STATE_AMPLITUDE], a1 = state[STATE_AMPLITUDE + 1];
-    double d0 = state[STATE_OFFSET], d1 = state[STATE_OFFSET + 1];
-    double a = a0 + (a1 - a0) * ramp, offset = d0 + (d1 - d0) * ramp;
-    double a_rate = (a1 - a0) / period, d_rate = (d1 - d0) / period;
-    double angle = curve[0], rate = curve[1], acc = curve[2];
-    double target = angle + (a - 1.0) * (angle - drive->centre) + offset;
-    double target_rate = rate + (a - 1.0) * rate + a_rate * (angle - drive->centre) + d_rate;
-    double target_acc = acc + (a - 1.0) * acc + 2 * a_rate * rate;
-    flap = feedforward(drive, target, target_rate, target_acc);
+  for (int side = 0; side < 2; side++) {
+    double flap;
+    if (!drive->modulates) {
+      flap = feedforward(drive, curve[0], curve[1], curve[2]);
+    } else {  // the ramp of papilio.simulation._FlapModulation.commands
+      double ramp = within / (double)drive->control_steps;
+      double period = drive->control_steps * drive->dt;
+      const mjtNum* a_state = state + STATE_AMPLITUDE + 2 * side;
+      const mjtNum* d_state = state + STATE_OFFSET + 2 * side;
+      double a0 = a_state[0], a1 = a_state[1], d0 = d_state[0], d1 = d_state[1];
+      double a = a0 + (a1 - a0) * ramp, offset = d0 + (d1 - d0) * ramp;
+      double a_rate = (a1 - a0) / period, d_rate = (d1 - d0) / period;
+      double angle = curve[0], rate = curve[1], acc = curve[2];
+      double target = angle + (a - 1.0) * (angle - drive->centre) + offset;
+      double target_rate = rate + (a - 1.0) * rate + a_rate * (angle - drive->centre) + d_rate;
+      double target_acc = acc + (a - 1.0) * acc + 2 * a_rate * rate;
+      flap = feedforward(drive, target, target_rate, target_acc);
+    }
+    d->ctrl[drive->flap_act[side]] = flap;
+    d->ctrl[drive->feather_act[side]] = state[STATE_FEATHER + side];
   }
-  d->ctrl[drive->flap_act[0]] = d->ctrl[drive->flap_act[1]] = flap;
-  d->ctrl[drive->feather_act[0]] = d->ctrl[drive->feather_act[1]] = state[STATE_FEATHER];
 }
 
 // After the step: check the new state and add the step to the sums.

@@ -122,7 +122,9 @@ def test_a_zero_mlp_flies_the_plain_curve_bit_for_bit(butterfly, curve):
     plain, modulated = flights.run(1), flights.run(1, zero)
     for name in ("qpos", "com_m", "flap_rad", "final_com_m"):
         np.testing.assert_array_equal(getattr(modulated, name), getattr(plain, name))
-    np.testing.assert_array_equal(modulated.flight_flap_target_rad[0], plain.flap_target_rad)
+    for side in (0, 1):
+        np.testing.assert_array_equal(modulated.flight_flap_target_rad[0, :, side],
+                                      plain.flap_target_rad)
 
 
 def test_flights_with_different_offsets_follow_their_own_curves(butterfly, curve):
@@ -133,8 +135,9 @@ def test_flights_with_different_offsets_follow_their_own_curves(butterfly, curve
     target = record.flight_flap_target_rad
     centre = sum(curve.range_rad) / 2
     expected = centre + 0.9 * (record.flap_target_rad - centre) + offsets[:, None]
-    np.testing.assert_allclose(target[:, 1:], expected[:, 1:], atol=1e-12)  # after 1 ms
-    tracking = np.abs(np.degrees(record.flap_rad[..., 0] - target))
+    np.testing.assert_allclose(target[:, 1:], np.repeat(expected[:, 1:, None], 2, axis=2),
+                               atol=1e-12)  # after 1 ms, both wings
+    tracking = np.abs(np.degrees(record.flap_rad - target))
     # the feed-forward follows the modulated curve; the servo settles within a
     # control step of the rate's jumps as the first ramp starts (6 deg in 1 ms) and ends
     assert tracking[:, :3].max() < 0.2 and tracking[:, 3:].max() < 0.02
@@ -250,7 +253,7 @@ def cruise_record(cruise, tracks, work_j, terminated=None):
         time_s=np.zeros(1), qpos=np.zeros((n, 1, 11)), com_m=np.zeros((n, 1, 3)),
         velocity_m_s=np.zeros((n, 1, 3)), pitch_rad=np.zeros((n, 1)),
         flap_rad=np.zeros((n, 1, 2)), feather_rad=np.zeros((n, 1, 2)),
-        flap_target_rad=np.zeros(1), feather_target_rad=np.zeros((n, 1)),
+        flap_target_rad=np.zeros(1), feather_target_rad=np.zeros((n, 1, 2)),
         aero_force_n=np.zeros((n, 1, 3)),
         final_com_m=np.stack([forward[:, -1], np.zeros(n), altitude[:, -1]], axis=1),
         final_pitch_rad=np.zeros(n), steps=np.full(n, k),
@@ -386,7 +389,8 @@ def test_documented_defaults():
     assert net.flap_amplitude_range == (0.7, 1.1)
     assert {name: item.scale for name, item in controllers.INPUTS.items()} == pytest.approx({
         "pitch": math.pi / 2, "altitude": 0.1, "flap": math.pi / 2, "flap_state": 1.0,
-        "forward_velocity": 2.0, "vertical_velocity": 1.0, "pitch_rate": 30.0})
+        "forward_velocity": 2.0, "vertical_velocity": 1.0, "pitch_rate": 30.0,
+        "roll": math.pi / 2, "roll_rate": 30.0, "yaw_rate": 10.0})
     assert (cruise.target_speed_m_s, cruise.altitude_tolerance_m, cruise.speed_tolerance_m_s,
             cruise.power_scale_w_kg) == (1.5, 0.05, 0.5, 20.0)
 
@@ -396,3 +400,76 @@ def test_an_mlp_needs_a_feathering_range_around_zero():
         config.from_dict({"controller": {"kind": "mlp"},
                           "butterfly": {"feather_range_deg": [5.0, 20.0]}})
     config.from_dict({"butterfly": {"feather_range_deg": [5.0, 20.0]}})  # the paper's: fine
+
+
+PER_SIDE = controllers.ControllerParams(
+    kind="mlp", hidden=(4,), inputs=("pitch", "roll", "yaw_rate"),
+    outputs=("feathering_left", "feathering_right", "flap_amplitude_right"))
+
+
+def test_per_side_outputs_set_each_wing_and_leave_the_rest_nominal():
+    rng = np.random.default_rng(7)
+    obs = dataclasses.replace(observation(50, rng), roll_rad=rng.uniform(-1, 1, 50),
+                              yaw_rate_rad_s=rng.uniform(-10, 10, 50))
+    weights = rng.normal(0, 1, (50, PER_SIDE.nweight))
+    command = controllers.MLPController(PER_SIDE, weights, FEATHER)(obs)
+    assert command.feathering_rad.shape == command.flap_amplitude.shape == (50, 2)
+    assert np.all(command.feathering_rad[:, 0] != command.feathering_rad[:, 1])
+    np.testing.assert_array_equal(command.flap_amplitude[:, 0], 1.0)  # the left is not set
+    np.testing.assert_array_equal(command.flap_offset_rad, 0.0)
+    assert np.ptp(command.flap_amplitude[:, 1]) > 0.1
+    # feathering alone, per side: an (n, 2) array, no Command
+    feathering = controllers.ControllerParams(kind="mlp", hidden=(3,), inputs=("roll",),
+                                              outputs=("feathering_left", "feathering_right"))
+    out = controllers.MLPController(feathering, np.ones(feathering.nweight), FEATHER)(obs)
+    assert isinstance(out, np.ndarray) and out.shape == (50, 2)
+
+
+@pytest.mark.parametrize("outputs", [("feathering", "feathering_left"),
+                                     ("flap_offset_right", "flap_offset")])
+def test_a_shared_output_and_its_side_are_refused(outputs):
+    with pytest.raises(controllers.ControllerError, match="for both wings and"):
+        controllers.ControllerParams(kind="mlp", outputs=outputs).validate()
+
+
+def test_body_roll_is_right_wing_down_positive():
+    angle = 0.3  # about +x (forward): the left (y) side rises, the right wing goes down
+    quat = np.array([math.cos(angle / 2), math.sin(angle / 2), 0.0, 0.0])
+    assert simulation.body_roll(quat) == pytest.approx(angle, abs=1e-15)
+    pitched = np.array([math.cos(0.2), 0.0, -math.sin(0.2), 0.0])  # nose up, no roll
+    assert simulation.body_roll(pitched) == pytest.approx(0.0, abs=1e-15)
+
+
+class Sides:
+    """A fixed command per side: feathering and amplitude of the left and right wing."""
+
+    closed_loop = True
+
+    def __init__(self, feathering_rad, amplitude):
+        self.feathering, self.amplitude = np.asarray(feathering_rad), np.asarray(amplitude)
+
+    def __call__(self, observation):
+        n = len(observation.flight)
+        return controllers.Command(np.tile(self.feathering, (n, 1)),
+                                   np.tile(self.amplitude, (n, 1)), np.zeros((n, 2)))
+
+
+def test_each_wing_follows_its_own_command_and_the_two_mirror(butterfly, curve):
+    """The butterfly is mirror-symmetric: swapping the sides' commands mirrors the
+    flight (y and roll change sign, x and z stay), to the 1e-6 m by which even a
+    symmetric flight drifts sideways in 0.2 s (the meshes' float32 vertices)."""
+    params = simulation.FlightParams(duration_s=0.2)
+    flights = simulation.Flights(butterfly, curve, params, nthread=1)
+    left = flights.run(1, Sides(np.radians([2.0, 8.0]), [0.8, 1.0]))
+    right = flights.run(1, Sides(np.radians([8.0, 2.0]), [1.0, 0.8]))
+    np.testing.assert_array_equal(left.feather_target_rad[0, -1], np.radians([2.0, 8.0]))
+    np.testing.assert_allclose(left.feather_rad[0, -1], np.radians([2.0, 8.0]), atol=1e-3)
+    np.testing.assert_array_equal(left.flap_amplitude[0, -1], [0.8, 1.0])
+    stroke = np.ptp(left.flap_rad[0, len(left.time_s) // 2:], axis=0)  # the second wingbeat
+    assert stroke[0] / stroke[1] == pytest.approx(0.8, abs=0.02)
+    np.testing.assert_allclose(right.com_m[0][:, [0, 2]], left.com_m[0][:, [0, 2]], atol=1e-5)
+    np.testing.assert_allclose(right.com_m[0][:, 1], -left.com_m[0][:, 1], atol=1e-5)
+    assert np.abs(left.com_m[0][:, 1]).max() > 1e-2  # it does move sideways
+    roll = [simulation.body_roll(r.qpos[0, :, 3:7]) for r in (left, right)]
+    np.testing.assert_allclose(roll[1], -roll[0], atol=1e-4)
+    assert np.abs(roll[0]).max() > math.radians(1)  # the sides' difference rolls it

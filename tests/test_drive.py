@@ -127,8 +127,20 @@ def test_the_cruise_network_flies_ten_seconds_as_in_python():
                                rtol=1e-9)
 
 
-def test_network_outputs_match_the_controller_on_the_same_state():
-    run_config, weights = _cruise()
+def _per_side():
+    """A swallowtail whose mlp sees roll and the body rates and sets each wing."""
+    run_config = config.from_dict({"preset": "swallowtail", "controller": {
+        "kind": "mlp", "hidden": [6], "inputs": ["pitch", "roll", "altitude", "roll_rate",
+                                                  "yaw_rate", "pitch_rate", "flap_state"],
+        "outputs": ["feathering_left", "feathering_right", "flap_offset_left",
+                    "flap_offset_right", "flap_amplitude_left", "flap_amplitude_right"]}})
+    weights = np.random.default_rng(5).normal(0, 0.5, run_config.controller.nweight)
+    return run_config, weights
+
+
+@pytest.mark.parametrize("network", [_cruise, _per_side])
+def test_network_outputs_match_the_controller_on_the_same_state(network):
+    run_config, weights = network()
     butterfly, curve = experiments.build(run_config)
     flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
     compiled = drive.CompiledFlights(flights, run_config.controller, "none")
@@ -150,8 +162,8 @@ def test_network_outputs_match_the_controller_on_the_same_state():
         row[:] = 0
         row[drive.WEIGHTS:] = weights
         row[drive.COM0] = flights._com(flights.initial_qpos())
-        row[19] = 1  # started
-        row[17] = -1
+        row[drive.STARTED] = 1
+        row[drive.LAST_CONTROL] = -1
         mujoco.mj_forward(m, data)
         altitude = flights._com(qpos)[2] - flights._com(flights.initial_qpos())[2]
         forward, vertical = flights._com_velocity_xz(qpos[None], qvel[None])
@@ -161,15 +173,30 @@ def test_network_outputs_match_the_controller_on_the_same_state():
             flap_rad=qpos[None, butterfly.flap_qpos[0]],
             flap_state=np.array([float(curve.state(step * run_config.flight.dt_s))]),
             forward_velocity_m_s=forward, vertical_velocity_m_s=vertical,
-            pitch_rate_rad_s=-qvel[None, 4]))
+            pitch_rate_rad_s=-qvel[None, 4], roll_rad=simulation.body_roll(qpos[None, 3:7]),
+            roll_rate_rad_s=qvel[None, 3], yaw_rate_rad_s=qvel[None, 5]))
         # the stroke kept inside the joint, as the Python path keeps it
         stroke = simulation._FlapModulation(1, curve, butterfly.butterfly.flap_range_rad, 12,
                                             run_config.flight.dt_s)
-        stroke.update(np.array([0]), expected.flap_amplitude, expected.flap_offset_rad)
+        stroke.update(np.array([0]), simulation._sides(expected.flap_amplitude, 1),
+                      simulation._sides(expected.flap_offset_rad, 1))
         row = data.plugin_state[state]
-        assert row[drive.FEATHER] == pytest.approx(float(expected.feathering_rad[0]), abs=1e-12)
-        assert row[drive.AMPLITUDE][1] == pytest.approx(stroke._amplitude[0, 1], abs=1e-12)
-        assert row[drive.OFFSET][1] == pytest.approx(stroke._offset[0, 1], abs=1e-12)
+        np.testing.assert_allclose(row[drive.FEATHER],
+                                   simulation._sides(expected.feathering_rad, 1)[0], atol=1e-12)
+        np.testing.assert_allclose(row[drive.AMPLITUDE][1::2], stroke._amplitude[0, :, 1],
+                                   atol=1e-12)
+        np.testing.assert_allclose(row[drive.OFFSET][1::2], stroke._offset[0, :, 1], atol=1e-12)
+
+
+def test_a_per_side_network_flies_as_on_the_python_path():
+    run_config, weights = _per_side()
+    run_config = dataclasses.replace(run_config, flight=dataclasses.replace(
+        run_config.flight, duration_s=0.3))
+    python, compiled = _python_and_compiled(run_config, weights[None], "cruise")
+    assert compiled.terminated == python.terminated
+    np.testing.assert_allclose(compiled.final_com_m, python.final_com_m, atol=1e-9)
+    # the sides differ: the flight turns and rolls away from a straight line
+    assert abs(python.final_com_m[0, 1]) > 1e-4
 
 
 def test_a_flight_that_leaves_the_band_ends_on_the_same_step():
@@ -221,6 +248,16 @@ def test_a_malformed_config_fails_to_load_naming_the_key(butterfly, curve, key, 
                               controllers.ControllerParams(), np.zeros(25))
     cfg[key] = value
     with pytest.raises(drive.DriveError, match=message):
+        drive.with_drive(butterfly, cfg)
+
+
+def test_a_shared_output_beside_its_side_fails_to_load(butterfly, curve):
+    mlp = controllers.ControllerParams(kind="mlp", hidden=(3,), inputs=("roll",),
+                                       outputs=("feathering_left", "flap_offset"))
+    cfg = drive.plugin_config(butterfly, curve, simulation.FlightParams(), mlp)
+    cfg["outputs"] = "feathering_left feathering"
+    with pytest.raises(drive.DriveError, match="names 'feathering' for both wings and"
+                                               " 'feathering_left' for one"):
         drive.with_drive(butterfly, cfg)
 
 

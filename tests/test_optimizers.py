@@ -141,7 +141,7 @@ def test_flight_fitness_is_minus_infinity_on_failure():
     record = simulation.FlightRecord(
         time_s=np.zeros(1), qpos=np.zeros((2, 1, 11)), com_m=np.zeros((2, 1, 3)), velocity_m_s=np.zeros((2, 1, 3)),
         pitch_rad=np.zeros((2, 1)), flap_rad=np.zeros((2, 1, 2)), feather_rad=np.zeros((2, 1, 2)),
-        flap_target_rad=np.zeros(1), feather_target_rad=np.zeros((2, 1)),
+        flap_target_rad=np.zeros(1), feather_target_rad=np.zeros((2, 1, 2)),
         aero_force_n=np.zeros((2, 1, 3)), final_com_m=np.zeros((2, 3)),
         final_pitch_rad=np.zeros(2), steps=np.array([5, 5]), score=np.array([3.0, 4.0]),
         terminated=[simulation.ALTITUDE, simulation.NUMERICAL], failure=["", "x"], dt_s=1.0)

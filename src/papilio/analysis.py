@@ -32,7 +32,8 @@ class SampleStats:
         z = block.com_m[self.flight, valid, 2]
         self.min_z_m = min(self.min_z_m, float(z.min()))
         self.max_z_m = max(self.max_z_m, float(z.max()))
-        target = block.flight_flap_target_rad[self.flight, valid]  # as the controller set it
+        # the left wing, against its target as the controller set it
+        target = block.flight_flap_target_rad[self.flight, valid, 0]
         tracking = block.flap_rad[self.flight, valid, 0] - target
         self.max_tracking_rad = max(self.max_tracking_rad, float(np.abs(tracking).max()))
         pitch = block.pitch_rad[self.flight, valid]

@@ -1,10 +1,13 @@
 """Controllers: observations in, feathering (and flapping modulation) per flight out.
 
 A controller sees a batch of flights at once and returns the feathering angle
-(rad, positive lifts the leading edge) for both wings of each, or a Command
-that also modulates each flight's flapping curve (offset and amplitude). It is
-called once per control step. Two networks: Ooe et al.'s 4-4-1 (``paper``,
-feathering only) and a configurable multilayer perceptron (``mlp``).
+(rad, positive lifts the leading edge) of each flight's wings, one for both
+((n,)) or one per side ((n, 2): left, right), or a Command that also
+modulates each flight's flapping curve (offset and amplitude, shared or per
+side). It is called once per control step. Two networks: Ooe et al.'s 4-4-1
+(``paper``, shared feathering only) and a configurable multilayer perceptron
+(``mlp``), whose outputs may set each side on its own, so that the butterfly
+can roll, yaw and turn.
 """
 
 from __future__ import annotations
@@ -40,6 +43,15 @@ class Observation:
     pitch_rate_rad_s: np.ndarray | None = None
     """(n,) body angular velocity about its own y axis, nose up positive, rad/s
     (the pitch rate when the body does not roll); as forward_velocity_m_s."""
+    roll_rad: np.ndarray | None = None
+    """(n,) body roll (bank) about its x axis, right wing down positive, rad:
+    atan2 of the heights of the body's left (y) and up (z) axes."""
+    roll_rate_rad_s: np.ndarray | None = None
+    """(n,) body angular velocity about its own x axis, right wing down positive,
+    rad/s; as forward_velocity_m_s."""
+    yaw_rate_rad_s: np.ndarray | None = None
+    """(n,) body angular velocity about its own z axis, nose to the left
+    positive, rad/s; as forward_velocity_m_s."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,11 +65,12 @@ class Command:
     """
 
     feathering_rad: np.ndarray
-    """(n,) feathering angle, rad; clipped to the joint's range by the caller."""
+    """(n,) feathering angle of both wings, or (n, 2) of the left and right one,
+    rad; clipped to the joint's range by the caller."""
     flap_amplitude: np.ndarray
-    """(n,) stroke amplitude as a factor of the curve's (1: unchanged)."""
+    """(n,) or (n, 2) stroke amplitude as a factor of the curve's (1: unchanged)."""
     flap_offset_rad: np.ndarray
-    """(n,) offset added to the flapping angle, rad (0: unchanged)."""
+    """(n,) or (n, 2) offset added to the flapping angle, rad (0: unchanged)."""
 
 
 class Controller(Protocol):
@@ -73,8 +86,9 @@ class Controller(Protocol):
     simulation may call it once and hold its output."""
 
     def __call__(self, observation: Observation) -> np.ndarray | Command:
-        """(n,) feathering angle, rad, clipped to the joint's range by the caller;
-        or a Command (a closed-loop controller's only) that modulates the flapping too."""
+        """(n,) feathering angle of both wings or (n, 2) per side, rad, clipped to
+        the joint's range by the caller; or a Command (a closed-loop controller's
+        only) that modulates the flapping too."""
         ...
 
 
@@ -176,11 +190,22 @@ INPUTS: dict[str, Input] = {
     "forward_velocity": Input("forward_velocity_m_s", 2.0, velocity=True),
     "vertical_velocity": Input("vertical_velocity_m_s", 1.0, velocity=True),
     "pitch_rate": Input("pitch_rate_rad_s", 30.0, velocity=True),  # the wingbeat's swing
+    "roll": Input("roll_rad", math.pi / 2),
+    "roll_rate": Input("roll_rate_rad_s", 30.0, velocity=True),  # as the pitch rate
+    "yaw_rate": Input("yaw_rate_rad_s", 10.0, velocity=True),  # a turn of 90 deg in 0.16 s
 }
 """The mlp's inputs by name (config ``controller.inputs``)."""
-OUTPUTS = ("feathering", "flap_offset", "flap_amplitude")
-"""The mlp's outputs (config ``controller.outputs``); one left out keeps its
-unmodulated value (feathering 0, offset 0, amplitude 1)."""
+DEFAULT_INPUTS = ("pitch", "altitude", "flap", "flap_state", "forward_velocity",
+                  "vertical_velocity", "pitch_rate")
+"""The mlp's inputs unless configured (those of the longitudinal cruise)."""
+SIDES = ("left", "right")
+"""The wings' sides, in the order of per-side arrays."""
+SHARED_OUTPUTS = ("feathering", "flap_offset", "flap_amplitude")
+"""The outputs that set both wings alike."""
+OUTPUTS = SHARED_OUTPUTS + tuple(f"{name}_{side}" for name in SHARED_OUTPUTS for side in SIDES)
+"""The mlp's outputs (config ``controller.outputs``): each shared one, or its two
+per-side ones (``feathering_left``, ``feathering_right``, ...), not both; one
+left out keeps its unmodulated value (feathering 0, offset 0, amplitude 1)."""
 _DEG = math.pi / 180
 
 
@@ -193,9 +218,9 @@ class ControllerParams:
     takes the fields below at their defaults; 'mlp': MLPController, shaped by them."""
     hidden: tuple[int, ...] = (8, 8)
     """Units of each tanh hidden layer, from the inputs on. Assumption."""
-    inputs: tuple[str, ...] = tuple(INPUTS)
+    inputs: tuple[str, ...] = DEFAULT_INPUTS
     """Inputs, in order, from INPUTS."""
-    outputs: tuple[str, ...] = OUTPUTS
+    outputs: tuple[str, ...] = SHARED_OUTPUTS
     """Outputs, in order, from OUTPUTS."""
     flap_offset_range_rad: tuple[float, float] = (-20 * _DEG, 20 * _DEG)
     """Range of the flapping offset, rad (config in deg). Assumption: about the
@@ -236,6 +261,11 @@ class ControllerParams:
                                           f" choose from: {', '.join(allowed)}")
                 if names.count(name) > 1:
                     raise ControllerError(f"controller.{key} names {name!r} twice")
+        for name in SHARED_OUTPUTS:
+            sided = [f"{name}_{side}" for side in SIDES if f"{name}_{side}" in self.outputs]
+            if name in self.outputs and sided:
+                raise ControllerError(f"controller.outputs names {name!r} for both wings and"
+                                      f" {sided[0]!r} for one: choose one of the two")
         low, high = self.flap_offset_range_rad
         if not (-90 * _DEG < low < 0 < high < 90 * _DEG):
             raise ControllerError(
@@ -245,6 +275,17 @@ class ControllerParams:
         if not (0 < low < 1 < high and math.isfinite(high)):
             raise ControllerError("controller.flap_amplitude_range must be [low, high] with"
                                   f" 0 < low < 1 < high, got [{low:g}, {high:g}]")
+
+    @property
+    def per_side(self) -> bool:
+        """Whether some output sets one wing only."""
+        return self.kind == "mlp" and any(name not in SHARED_OUTPUTS for name in self.outputs)
+
+    @property
+    def modulates_flapping(self) -> bool:
+        """Whether some output sets the flapping's offset or amplitude."""
+        return self.kind == "mlp" and any(not name.startswith("feathering")
+                                          for name in self.outputs)
 
     @property
     def layer_sizes(self) -> tuple[int, ...]:
@@ -316,15 +357,16 @@ class MLPController:
                                   params.flap_offset_range_rad[1]),
                   "flap_amplitude": (params.flap_amplitude_range[0], 1.0,
                                      params.flap_amplitude_range[1])}
+        self._kinds = [_kind(name) for name in params.outputs]
         self._low, self._nominal, self._high = (np.array(column) for column in zip(
-            *(ranges[name] for name in params.outputs)))
+            *(ranges[kind] for kind, _ in self._kinds)))
         low, high = self._low, self._high
         self._half = (high - low) / 2
         self._shift = np.arctanh((2 * self._nominal - low - high) / (high - low))
         self._tanh_shift = np.tanh(self._shift)
 
     def __call__(self, observation: Observation) -> np.ndarray | Command:
-        """Feathering (n,), rad, or with flapping outputs a Command."""
+        """Feathering, (n,) or per side (n, 2), rad; with flapping outputs a Command."""
         rows = observation.flight if len(self.weights) > 1 else np.zeros(
             len(observation.flight), dtype=int)
         signal = np.stack([getattr(observation, item.field) / item.scale
@@ -336,13 +378,32 @@ class MLPController:
         values = np.clip(self._nominal + self._half * (np.tanh(out + self._shift)
                                                        - self._tanh_shift),
                          self._low, self._high)  # against rounding at saturation
-        value = dict(zip(self.params.outputs, values.T))
-        feathering = value.get("feathering", np.zeros(len(rows)))
-        if "flap_offset" not in value and "flap_amplitude" not in value:
-            return feathering
-        return Command(feathering_rad=feathering,
-                       flap_amplitude=value.get("flap_amplitude", np.ones(len(rows))),
-                       flap_offset_rad=value.get("flap_offset", np.zeros(len(rows))))
+        n = len(rows)
+        per_side = self.params.per_side
+        value = {"feathering": 0.0, "flap_offset": 0.0, "flap_amplitude": 1.0}
+        value = {kind: np.full((n, 2) if per_side else n, nominal)
+                 for kind, nominal in value.items()}
+        for (kind, side), column in zip(self._kinds, values.T):
+            if side is None and per_side:
+                value[kind][:] = column[:, None]
+            elif side is None:
+                value[kind] = column
+            else:
+                value[kind][:, side] = column
+        if not self.params.modulates_flapping:
+            return value["feathering"]
+        return Command(feathering_rad=value["feathering"],
+                       flap_amplitude=value["flap_amplitude"],
+                       flap_offset_rad=value["flap_offset"])
+
+
+def _kind(output: str) -> tuple[str, int | None]:
+    """(shared output, side index or None) of an output name: ('feathering', 0)
+    for 'feathering_left', ('flap_offset', None) for 'flap_offset'."""
+    for index, side in enumerate(SIDES):
+        if output.endswith("_" + side):
+            return output[:-len(side) - 1], index
+    return output, None
 
 
 _NETWORKS = {

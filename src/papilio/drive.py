@@ -39,9 +39,13 @@ START_KEY = "start"
 STATUS, STEPS, SCORE, POSITIVE_WORK, NET_WORK = 0, 1, 2, 3, 4
 COM0 = slice(5, 8)
 FINAL_COM = slice(8, 11)
-FINAL_PITCH, FEATHER = 11, 12
-AMPLITUDE, OFFSET = slice(13, 15), slice(15, 17)
-WEIGHTS = 20
+FINAL_PITCH = 11
+FEATHER = slice(12, 14)
+"""Feathering commands, left and right."""
+AMPLITUDE, OFFSET = slice(14, 18), slice(18, 22)
+"""Amplitude factors and offsets: left from, to; right from, to."""
+LAST_CONTROL, LAST_STEP, STARTED = 22, 23, 24
+WEIGHTS = 25
 """Where the network's weights start in the instance's plugin_state."""
 STATUS_REASONS = {0: (simulation.TIME, ""), 1: (simulation.ALTITUDE, ""),
                   2: (simulation.NUMERICAL, "non-finite state"),
@@ -307,13 +311,13 @@ def _record(end: DriveState, terminated: list[str], failure: list[str], dt_s: fl
             nq: int) -> simulation.FlightRecord:
     """A FlightRecord without samples from the plugin's end state."""
     n = len(end.steps)
-    empty = np.empty((n, 0))
+    empty, sided = np.empty((n, 0)), np.empty((n, 0, 2))
     return simulation.FlightRecord(
         time_s=np.empty(0), qpos=np.empty((n, 0, nq)), com_m=np.empty((n, 0, 3)),
         velocity_m_s=np.empty((n, 0, 3)), pitch_rad=empty, flap_rad=np.empty((n, 0, 2)),
         feather_rad=np.empty((n, 0, 2)), flap_target_rad=np.empty(0),
-        feather_target_rad=empty, aero_force_n=np.empty((n, 0, 3)),
+        feather_target_rad=sided, aero_force_n=np.empty((n, 0, 3)),
         final_com_m=end.final_com_m, final_pitch_rad=end.final_pitch_rad,
         steps=end.steps, score=end.score, terminated=terminated, failure=failure,
-        dt_s=dt_s, flap_amplitude=empty, flap_offset_rad=empty,
+        dt_s=dt_s, flap_amplitude=sided, flap_offset_rad=sided,
         positive_work_j=end.positive_work_j, net_work_j=end.net_work_j)

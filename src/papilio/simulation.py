@@ -158,10 +158,10 @@ class FlightParams:
 
     def sample_bytes(self, nq: int, nv: int) -> int:
         """Bytes one flight's samples take in memory (an upper bound of what
-        trajectory.npz holds uncompressed): float64 qpos, qvel and 19 numbers of
+        trajectory.npz holds uncompressed): float64 qpos, qvel and 22 numbers of
         time, track, velocity, angles, commands, stroke modulation and force per
         sample."""
-        return self.nsample * 8 * (nq + nv + 19)
+        return self.nsample * 8 * (nq + nv + 22)
 
 
 @dataclasses.dataclass
@@ -190,7 +190,7 @@ class FlightRecord:
     flap_target_rad: np.ndarray
     """(S,) the flapping curve at the sample times, rad."""
     feather_target_rad: np.ndarray
-    """(n, S) the controller's feathering command, rad."""
+    """(n, S, 2) the controller's feathering command of the left and right wing, rad."""
     aero_force_n: np.ndarray
     """(n, S, 3) total aerodynamic force on the butterfly, world frame, N: that of
     the step ending at the sample, computed at the state it started from."""
@@ -208,9 +208,10 @@ class FlightRecord:
     """For numerical failures, what failed; '' otherwise."""
     dt_s: float
     flap_amplitude: np.ndarray | None = None
-    """(n, S) each flight's flapping amplitude factor (1 without modulation)."""
+    """(n, S, 2) each flight's flapping amplitude factor of the left and right
+    wing (1 without modulation)."""
     flap_offset_rad: np.ndarray | None = None
-    """(n, S) each flight's flapping offset, rad (0 without modulation)."""
+    """(n, S, 2) each flight's flapping offset of each wing, rad (0 without modulation)."""
     flap_centre_rad: float = 0.0
     """Centre of the curve's stroke (mid-range), rad: the amplitude's pivot."""
     positive_work_j: np.ndarray | None = None
@@ -225,10 +226,10 @@ class FlightRecord:
 
     @property
     def flight_flap_target_rad(self) -> np.ndarray:
-        """(n, S) each flight's own flapping target, rad: the curve as the controller
-        modulated it (flap_target_rad, bit for bit, where it did not)."""
-        return _modulated(self.flap_target_rad, self.flap_amplitude, self.flap_offset_rad,
-                          self.flap_centre_rad)
+        """(n, S, 2) each flight's own flapping target of each wing, rad: the curve
+        as the controller modulated it (flap_target_rad, bit for bit, where it did not)."""
+        return _modulated(self.flap_target_rad[:, None], self.flap_amplitude,
+                          self.flap_offset_rad, self.flap_centre_rad)
 
     def last(self, flight: int) -> int:
         """Index of the flight's last valid sample."""
@@ -268,6 +269,14 @@ def body_pitch(quat: np.ndarray) -> np.ndarray:
     w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
     nose_x, nose_y, nose_z = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)
     return np.arctan2(nose_z, np.hypot(nose_x, nose_y))
+
+
+def body_roll(quat: np.ndarray) -> np.ndarray:
+    """Roll (bank) of bodies with orientation quat (..., 4) (w, x, y, z), right wing
+    down positive: the angle about the body's x axis, atan2 of the heights of its
+    left (y) and up (z) axes, rad."""
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    return np.arctan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -448,7 +457,7 @@ class Flights:
         raw.final_qpos[:] = self._qpos0
         com0 = self._com(self._qpos0)
         active = np.arange(n)
-        feather = np.zeros(n)
+        feather = np.zeros((n, 2))  # left, right
         modulation = _FlapModulation(n, self.curve, b.butterfly.flap_range_rad,
                                      self.control_steps, p.dt_s)
         modulated = False  # whether the controller has sent a Command
@@ -472,18 +481,19 @@ class Flights:
                         raise SimulationError("a controller that modulates the flapping must"
                                               " be closed loop")
                     modulated = True
-                    modulation.update(active, output.flap_amplitude, output.flap_offset_rad)
+                    modulation.update(active, _sides(output.flap_amplitude, len(active)),
+                                      _sides(output.flap_offset_rad, len(active)))
                     output = output.feathering_rad
-                feather[active] = np.clip(output, feather_lo, feather_hi)
+                feather[active] = np.clip(_sides(output, len(active)), feather_lo, feather_hi)
             control = np.empty((len(active), k, model.nu))
             if modulated:
                 flap, stroke = modulation.commands(active, step, k,
                                                    self._commands.curve(step, k), b.servo)
-                control[:, :, b.flap_ctrl] = flap[:, :, None]
+                control[:, :, b.flap_ctrl] = flap
             else:
                 control[:, :, b.flap_ctrl] = self._commands.flap(step, k)[:, None]
-                stroke = np.broadcast_to(_UNMODULATED, (len(active), k, 2))
-            control[:, :, b.feather_ctrl] = feather[active, None, None]
+                stroke = np.broadcast_to(_UNMODULATED, (len(active), k, 2, 2))
+            control[:, :, b.feather_ctrl] = feather[active, None, :]
             warnings_before = warnings.sum()
             out = {"qpos": np.empty((len(active), k, model.nq)),
                    "qvel": np.empty((len(active), k, model.nv)),
@@ -530,11 +540,13 @@ class Flights:
             # the free joint's angular velocity is in the body frame, whose y axis
             # points left: nose up is a negative rotation about it
             rates = {"forward_velocity_m_s": forward, "vertical_velocity_m_s": vertical,
-                     "pitch_rate_rad_s": -qvel[:, 4]}
+                     "pitch_rate_rad_s": -qvel[:, 4], "roll_rate_rad_s": qvel[:, 3],
+                     "yaw_rate_rad_s": qvel[:, 5]}
         return controllers.Observation(
             time_s=step * self.params.dt_s,
             flight=flights,
             pitch_rad=body_pitch(qpos[:, 3:7]),
+            roll_rad=body_roll(qpos[:, 3:7]),
             altitude_m=altitude,
             flap_rad=qpos[:, self.butterfly.flap_qpos[0]],
             flap_state=np.full(len(qpos), self._commands.state(step)),
@@ -547,8 +559,9 @@ class Flights:
         """Store this chunk's samples and end the flights that stop in it.
 
         Flights that go on are stored together; only those that end in this
-        chunk are looked at one by one. stroke: (m, k, 2) the flights' flapping
-        amplitude factor and offset after each substep; with out's
+        chunk are looked at one by one. feather: (n, 2) every flight's feathering
+        commands; stroke: (m, k, 2, 2) the flights' flapping amplitude factor and
+        offset of each wing after each substep; with out's
         actuator_force, the servos' work is summed too.
 
         Returns:
@@ -593,7 +606,7 @@ class Flights:
             if len(sample_at):
                 rows = np.ix_(going, sample_at)
                 raw.store(flights[:, None], samples[None, :], qpos[rows], qvel[rows],
-                          force[rows], feather[flights][:, None], stroke[rows])
+                          force[rows], feather[flights][:, None, :], stroke[rows])
             raw.final_qpos[flights] = qpos[going, -1]
         for i in np.flatnonzero(stops):
             flight = active[i]
@@ -649,7 +662,8 @@ class Flights:
                 final_pitch_rad=body_pitch(raw.final_qpos[..., 3:7]),
                 steps=raw.steps, score=raw.score, terminated=raw.terminated,
                 failure=raw.failure, dt_s=p.dt_s,
-                flap_amplitude=raw.stroke[:, :count, 0], flap_offset_rad=raw.stroke[:, :count, 1],
+                flap_amplitude=raw.stroke[:, :count, :, 0],
+                flap_offset_rad=raw.stroke[:, :count, :, 1],
                 flap_centre_rad=sum(self.curve.range_rad) / 2,
                 positive_work_j=None if raw.work is None else raw.work[:, 0],
                 net_work_j=None if raw.work is None else raw.work[:, 1])
@@ -718,6 +732,13 @@ _UNMODULATED = np.array([1.0, 0.0])
 """Flapping amplitude factor and offset (rad) of the curve itself."""
 
 
+def _sides(values, m: int) -> np.ndarray:
+    """(m, 2) per-side values (left, right) from a controller's (m,) shared ones or
+    (m, 2) per-side ones."""
+    values = np.asarray(values, dtype=float)
+    return np.broadcast_to(values[:, None] if values.ndim == 1 else values, (m, 2))
+
+
 def _modulated(angle: np.ndarray, amplitude: np.ndarray, offset: np.ndarray,
                centre: float) -> np.ndarray:
     """The flapping target q_c + a (q - q_c) + d, written as q + (a - 1)(q - q_c) + d
@@ -752,19 +773,20 @@ class _FlapModulation:
         self._amplitude_max = span / (high - low) if high > low else math.inf
         self._control_steps = control_steps
         self._period_s = control_steps * dt_s
-        self._amplitude = np.ones((n, 2))  # columns: from, to
-        self._offset = np.zeros((n, 2))
+        self._amplitude = np.ones((n, 2, 2))  # flight, side (left, right), from / to
+        self._offset = np.zeros((n, 2, 2))
 
     def update(self, flights: np.ndarray, amplitude: np.ndarray, offset_rad: np.ndarray
                ) -> None:
-        """The controller's new (n,) amplitude factors and offsets (rad) of flights."""
+        """The controller's new (m, 2) amplitude factors and offsets (rad) of
+        flights' left and right wings."""
         amplitude = np.clip(amplitude, 0.0, self._amplitude_max)
         reach = amplitude * self._half_stroke
         low, high = self._joint
         offset_rad = np.clip(offset_rad, low - self.centre + reach, high - self.centre - reach)
         for values, new in ((self._amplitude, amplitude), (self._offset, offset_rad)):
-            values[flights, 0] = values[flights, 1]
-            values[flights, 1] = new
+            values[flights, :, 0] = values[flights, :, 1]
+            values[flights, :, 1] = new
 
     def commands(self, flights: np.ndarray, step: int, k: int,
                  curve: tuple[np.ndarray, np.ndarray, np.ndarray], servo: ServoParams
@@ -775,13 +797,14 @@ class _FlapModulation:
           curve: the curve's angle, rate and acceleration at those steps, (k,) each.
 
         Returns:
-          (m, k) flapping servo commands, rad, and (m, k, 2) the amplitude factor
-          and offset after each step (at steps step + 1 ... step + k).
+          (m, k, 2) flapping servo commands of the left and right wing, rad, and
+          (m, k, 2, 2) each wing's amplitude factor and offset after each step
+          (at steps step + 1 ... step + k).
         """
-        angle, rate, acceleration = curve
-        ramp = (step % self._control_steps + np.arange(k + 1)) / self._control_steps
-        a0, a1 = self._amplitude[flights, 0:1], self._amplitude[flights, 1:2]
-        d0, d1 = self._offset[flights, 0:1], self._offset[flights, 1:2]
+        angle, rate, acceleration = (c[:, None] for c in curve)  # (k, 1): against the sides
+        ramp = ((step % self._control_steps + np.arange(k + 1)) / self._control_steps)[:, None]
+        a0, a1 = self._amplitude[flights, None, :, 0], self._amplitude[flights, None, :, 1]
+        d0, d1 = self._offset[flights, None, :, 0], self._offset[flights, None, :, 1]
         amplitude, offset = a0 + (a1 - a0) * ramp, d0 + (d1 - d0) * ramp
         amplitude_rate, offset_rate = (a1 - a0) / self._period_s, (d1 - d0) / self._period_s
         a = amplitude[:, :k]
@@ -805,8 +828,8 @@ class _Raw:
         self.qpos = np.full((n, window, nq), np.nan)
         self.qvel = np.full((n, window, nv), np.nan)
         self.force = np.full((n, window, 3), np.nan)
-        self.feather = np.full((n, window), np.nan)
-        self.stroke = np.full((n, window, 2), np.nan)  # flapping amplitude factor, offset
+        self.feather = np.full((n, window, 2), np.nan)  # left, right
+        self.stroke = np.full((n, window, 2, 2), np.nan)  # side; amplitude factor, offset
         self.final_qpos = np.full((n, nq), np.nan)
         self.steps = np.zeros(n, dtype=np.int64)
         self.score = np.zeros(n)

@@ -34,8 +34,15 @@
 // sums stay as they were and the physics goes on (a host stops when it likes).
 // The sums: the fitness's per-step terms ("fitness" literal, corrected: Ooe et
 // al.'s eq. 5 on the paper's scale of one term per 1/1.2e-4 s; cruise: seconds
-// within altitude_tolerance of the start), and the servos' positive and net
+// within altitude_tolerance of the start, and with course_tolerance within it of
+// the straight course along x too), and the servos' positive and net
 // mechanical work, P = (gear F - D v) v per servo, positive summing max(P, 0).
+// With "targets" the flight flies a course (papilio.course): it passes each
+// point when its body's centre of mass comes within target_radius of it, in
+// order; the plugin keeps the next point, the closest approach to it and when
+// each was passed, and the flight ends, that step counted, when it passes the
+// last one. The network may observe the next point's direction (a unit vector
+// in the body frame) and distance.
 // A flight starts at time 0, wherever the data is then: forward at time 0
 // restarts the bookkeeping there (a host that starts at another time gets the
 // step index since time 0 as its steps, and the network's first output at the
@@ -45,7 +52,7 @@
 //
 // plugin_state layout (STATE_* below; papilio.drive reads it by these offsets):
 //   0 status: 0 flying, 1 left the altitude band, 2 non-finite state,
-//     3 body speed above divergence_speed
+//     3 body speed above divergence_speed, 4 passed the course's last point
 //   1 steps flown, 2 score (fitness sum), 3 positive work J, 4 net work J,
 //   5-7 body centre of mass at the start (world, m),
 //   8-10 centre of mass at the last counted step, relative to the start (m),
@@ -53,7 +60,9 @@
 //   14-17 amplitude factor: left from, to; right from, to;
 //   18-21 offset (rad): left from, to; right from, to,
 //   22 last control step, 23 last counted step, 24 started (1 after time 0),
-//   25... the network's weights (nweight).
+//   25 the course's next point, 26 closest approach to it (m),
+//   27... the network's weights (nweight), then when each point was passed
+//   (s, NaN until then; ntarget).
 //
 // Config attributes (all numbers SI, angles in rad):
 //   keyframes        "phase angle ..." of one wingbeat, phases in [0, 1)  required
@@ -67,6 +76,7 @@
 //   layers           units per layer, inputs to outputs (mlp; paper: 4 4 1)
 //   inputs           mlp inputs: pitch altitude flap flap_state forward_velocity
 //                    vertical_velocity pitch_rate roll roll_rate yaw_rate
+//                    target_forward target_left target_up target_distance
 //   scales           one scale per input (its unit)
 //   outputs          mlp outputs: feathering flap_offset flap_amplitude, each for
 //                    both wings, or per side: feathering_left feathering_right
@@ -80,6 +90,10 @@
 //   fitness          none, literal, corrected or cruise              default none
 //   level_band       eq. 5's |y| up to which h = x, m                default 0.05
 //   altitude_tolerance  cruise's level tolerance, m                  default 0.05
+//   course_tolerance    cruise's course tolerance, m (0: none)        default 0
+//   targets          the course: "x y z ..." relative to the start's centre of
+//                    mass, world frame, m (1 to 256 points)          default none
+//   target_radius    m                                               default 0.1
 // A malformed or missing value makes the model fail to load with a message
 // naming the key.
 
@@ -108,20 +122,25 @@ enum {
   STATE_LAST_CONTROL = STATE_OFFSET + 4,
   STATE_LAST_STEP,
   STATE_STARTED,
+  STATE_NEXT_TARGET,
+  STATE_CLOSEST,
   STATE_WEIGHTS,
 };
 
-enum { FLYING = 0, LEFT_BAND = 1, NON_FINITE = 2, TOO_FAST = 3 };
+enum { FLYING = 0, LEFT_BAND = 1, NON_FINITE = 2, TOO_FAST = 3, COMPLETE = 4 };
+#define MAX_TARGETS 256  // papilio.course.MAX_TARGETS
 enum { NET_NONE = 0, NET_PAPER, NET_MLP };
-enum { FIT_NONE = 0, FIT_LITERAL, FIT_CORRECTED, FIT_CRUISE };
+enum { FIT_NONE = 0, FIT_LITERAL, FIT_CORRECTED, FIT_CRUISE, FIT_WAYPOINTS };
 enum { IN_PITCH = 0, IN_ALTITUDE, IN_FLAP, IN_FLAP_STATE, IN_FORWARD, IN_VERTICAL,
-       IN_PITCH_RATE, IN_ROLL, IN_ROLL_RATE, IN_YAW_RATE, NINPUT_KIND };
+       IN_PITCH_RATE, IN_ROLL, IN_ROLL_RATE, IN_YAW_RATE, IN_TARGET_FORWARD, IN_TARGET_LEFT,
+       IN_TARGET_UP, IN_TARGET_DISTANCE, NINPUT_KIND };
 // the three kinds of output, then each kind per side (left, right)
 enum { OUT_FEATHERING = 0, OUT_OFFSET, OUT_AMPLITUDE, NKIND, NOUTPUT_KIND = NKIND * 3 };
 
 static const char* kInputNames[NINPUT_KIND] = {
     "pitch", "altitude", "flap", "flap_state", "forward_velocity", "vertical_velocity",
-    "pitch_rate", "roll", "roll_rate", "yaw_rate"};
+    "pitch_rate", "roll", "roll_rate", "yaw_rate", "target_forward", "target_left",
+    "target_up", "target_distance"};
 static const char* kOutputNames[NOUTPUT_KIND] = {
     "feathering", "flap_offset", "flap_amplitude", "feathering_left", "feathering_right",
     "flap_offset_left", "flap_offset_right", "flap_amplitude_left", "flap_amplitude_right"};
@@ -138,7 +157,7 @@ static const char* kAttributes[] = {
     "keyframes", "frequency", "servo", "body", "flap", "feather", "control_period",
     "network", "layers", "inputs", "scales", "outputs", "offset_range",
     "amplitude_range", "weights", "altitude_limit", "divergence_speed", "fitness",
-    "level_band", "altitude_tolerance"};
+    "level_band", "altitude_tolerance", "course_tolerance", "targets", "target_radius"};
 
 typedef struct {
   // the flapping curve: npiece cubic pieces on knots x, coefficients of
@@ -165,8 +184,12 @@ typedef struct {
   int modulates;
   double scratch[2][MAX_UNITS];
   // termination and sums
-  double altitude_limit, divergence_speed, level_band, altitude_tolerance;
+  double altitude_limit, divergence_speed, level_band, altitude_tolerance, course_tolerance;
   int fitness;
+  // the course: ntarget points (x y z each, relative to the start), 0: none
+  int ntarget;
+  double target[3 * MAX_TARGETS];
+  double target_radius;
 } Drive;
 
 // ---------------------------------------------------------------- config
@@ -594,6 +617,44 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
   return 0;
 }
 
+// The number of points of config "targets" (numbers / 3), or 0 without it.
+static int count_targets(const mjModel* m, int instance) {
+  double buffer[3 * MAX_TARGETS + 1];
+  int n = parse_numbers(m, instance, "targets", buffer, 3 * MAX_TARGETS + 1);
+  return n > 0 && n % 3 == 0 && n <= 3 * MAX_TARGETS ? n / 3 : 0;
+}
+
+static int read_course(const mjModel* m, int instance, Drive* drive) {
+  const char* text = mj_getPluginConfig(m, instance, "targets");
+  drive->ntarget = 0;
+  drive->target_radius = 0.1;
+  if (read_exact(m, instance, "target_radius", &drive->target_radius, 1, 0)) return -1;
+  if (!(drive->target_radius > 0)) {
+    mju_warning("papilio.drive: config 'target_radius' must be > 0 m");
+    return -1;
+  }
+  if (text && text[0]) {
+    double buffer[3 * MAX_TARGETS + 1];
+    int n = parse_numbers(m, instance, "targets", buffer, 3 * MAX_TARGETS + 1);
+    if (n < 0) return -1;
+    if (n < 3 || n % 3 != 0 || n > 3 * MAX_TARGETS) {
+      mju_warning("papilio.drive: config 'targets' must hold 1 to %d points of 3 numbers"
+                  " x y z (m), got %d numbers", MAX_TARGETS, n);
+      return -1;
+    }
+    drive->ntarget = n / 3;
+    memcpy(drive->target, buffer, n * sizeof(double));
+  }
+  int observes = 0;
+  for (int i = 0; i < drive->ninput; i++) observes |= drive->input[i] >= IN_TARGET_FORWARD;
+  if ((observes || drive->fitness == FIT_WAYPOINTS) && !drive->ntarget) {
+    mju_warning("papilio.drive: the network's target inputs and fitness 'waypoints' need a"
+                " course: config 'targets'");
+    return -1;
+  }
+  return 0;
+}
+
 static Drive* drive_build(const mjModel* m, int instance) {
   Drive* drive = calloc(1, sizeof(Drive));
   if (!drive) return NULL;
@@ -667,6 +728,12 @@ static Drive* drive_build(const mjModel* m, int instance) {
   drive->divergence_speed = 100;
   drive->level_band = 0.05;
   drive->altitude_tolerance = 0.05;
+  drive->course_tolerance = 0;
+  if (read_exact(m, instance, "course_tolerance", &drive->course_tolerance, 1, 0)) goto fail;
+  if (!(drive->course_tolerance >= 0)) {
+    mju_warning("papilio.drive: config 'course_tolerance' must be >= 0 m (0: none)");
+    goto fail;
+  }
   if (read_exact(m, instance, "altitude_limit", &drive->altitude_limit, 1, 0) ||
       read_exact(m, instance, "divergence_speed", &drive->divergence_speed, 1, 0) ||
       read_exact(m, instance, "level_band", &drive->level_band, 1, 0) ||
@@ -679,9 +746,10 @@ static Drive* drive_build(const mjModel* m, int instance) {
                 " 'altitude_tolerance' must be > 0");
     goto fail;
   }
-  static const char* kFitness[] = {"none", "literal", "corrected", "cruise"};
-  drive->fitness = read_choice(m, instance, "fitness", kFitness, 4, FIT_NONE);
+  static const char* kFitness[] = {"none", "literal", "corrected", "cruise", "waypoints"};
+  drive->fitness = read_choice(m, instance, "fitness", kFitness, 5, FIT_NONE);
   if (drive->fitness < 0) goto fail;
+  if (read_course(m, instance, drive)) goto fail;
   return drive;
 
 fail:
@@ -740,6 +808,22 @@ static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtN
     value[IN_ROLL] = body_roll(qpos + drive->qpos_free + 3);
     value[IN_ROLL_RATE] = v[3];
     value[IN_YAW_RATE] = v[5];
+    if (drive->ntarget) {  // the next point seen from the body
+      int next = (int)state[STATE_NEXT_TARGET];
+      if (next > drive->ntarget - 1) next = drive->ntarget - 1;
+      double to[3], seen[3], inverse[4];
+      for (int j = 0; j < 3; j++) {
+        to[j] = state[STATE_COM0 + j] + drive->target[3 * next + j] - com[j];
+      }
+      mju_negQuat(inverse, qpos + drive->qpos_free + 3);
+      mju_rotVecQuat(seen, to, inverse);
+      double distance = sqrt(seen[0] * seen[0] + seen[1] * seen[1] + seen[2] * seen[2]);
+      double scale = 1.0 / fmax(distance, 1e-12);
+      value[IN_TARGET_FORWARD] = seen[0] * scale;
+      value[IN_TARGET_LEFT] = seen[1] * scale;
+      value[IN_TARGET_UP] = seen[2] * scale;
+      value[IN_TARGET_DISTANCE] = distance;
+    }
 
     double* in = drive->scratch[0];
     double* out = drive->scratch[1];
@@ -801,6 +885,8 @@ static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtN
 static void drive_start(const mjModel* m, const mjData* d, const Drive* drive,
                         mjtNum* state) {
   for (int i = 0; i < STATE_WEIGHTS; i++) state[i] = 0;
+  state[STATE_CLOSEST] = INFINITY;
+  for (int k = 0; k < drive->ntarget; k++) state[STATE_WEIGHTS + drive->nweight + k] = NAN;
   body_com(drive, d->qpos, state + STATE_COM0);
   state[STATE_FINAL_PITCH] = body_pitch(d->qpos + drive->qpos_free + 3);
   for (int i = 0; i < 4; i++) state[STATE_AMPLITUDE + i] = 1.0;
@@ -881,7 +967,11 @@ static void drive_advance(const mjModel* m, mjData* d, int instance) {
     double h = fabs(y) <= drive->level_band ? x : factor * x;
     term = (fabs(y) <= drive->altitude_limit ? h : 0.0) * (drive->dt / PAPER_DT);
   } else if (drive->fitness == FIT_CRUISE) {
-    term = fabs(y) <= drive->altitude_tolerance ? drive->dt : 0.0;
+    int level = fabs(y) <= drive->altitude_tolerance;
+    if (drive->course_tolerance > 0) {
+      level &= fabs(com[1] - state[STATE_COM0 + 1]) <= drive->course_tolerance;
+    }
+    term = level ? drive->dt : 0.0;
   }
   state[STATE_SCORE] += term;
   // the servos' work over the step (papilio.simulation.servo_power)
@@ -901,6 +991,22 @@ static void drive_advance(const mjModel* m, mjData* d, int instance) {
   state[STATE_FINAL_PITCH] = body_pitch(d->qpos + drive->qpos_free + 3);
   state[STATE_STEPS] = step;
   if (fabs(y) > drive->altitude_limit) state[STATE_STATUS] = LEFT_BAND;
+  int next = (int)state[STATE_NEXT_TARGET];
+  if (next < drive->ntarget) {  // the course (papilio.course.Progress.walk)
+    double gap[3];
+    for (int j = 0; j < 3; j++) {
+      gap[j] = com[j] - state[STATE_COM0 + j] - drive->target[3 * next + j];
+    }
+    double distance = sqrt(gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]);
+    if (distance <= drive->target_radius) {
+      state[STATE_WEIGHTS + drive->nweight + next] = step * drive->dt;
+      state[STATE_NEXT_TARGET] = next + 1;
+      state[STATE_CLOSEST] = INFINITY;
+      if (next + 1 == drive->ntarget) state[STATE_STATUS] = COMPLETE;
+    } else if (distance < state[STATE_CLOSEST]) {
+      state[STATE_CLOSEST] = distance;
+    }
+  }
 }
 
 // ---------------------------------------------------------------- plugin
@@ -909,9 +1015,9 @@ static void drive_advance(const mjModel* m, mjData* d, int instance) {
 // filled yet when MuJoCo asks); init checks the config in full.
 static int drive_nstate(const mjModel* m, int instance) {
   const char* network = mj_getPluginConfig(m, instance, "network");
-  if (!network || strcmp(network, "paper") == 0) {
-    return STATE_WEIGHTS + (network ? 25 : 0);
-  }
+  int ntarget = count_targets(m, instance);
+  if (!network || !network[0] || strcmp(network, "none") == 0) return STATE_WEIGHTS + ntarget;
+  if (strcmp(network, "paper") == 0) return STATE_WEIGHTS + 25 + ntarget;
   double sizes[MAX_LAYERS + 1];
   int n = parse_numbers(m, instance, "layers", sizes, MAX_LAYERS + 1), nweight = 0;
   for (int l = 1; l < n; l++) {
@@ -920,7 +1026,7 @@ static int drive_nstate(const mjModel* m, int instance) {
       nweight += (int)sizes[l - 1] * (int)sizes[l] + (int)sizes[l];
     }
   }
-  return STATE_WEIGHTS + nweight;
+  return STATE_WEIGHTS + nweight + ntarget;
 }
 
 static int drive_init(const mjModel* m, mjData* d, int instance) {
@@ -939,9 +1045,10 @@ static void drive_destroy(mjData* d, int instance) {
 static void drive_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_data,
                         int instance) {
   int n = m->plugin_statenum[instance];
+  int nweight = n - STATE_WEIGHTS - count_targets(m, instance);
   for (int i = 0; i < n; i++) plugin_state[i] = 0;
-  if (n > STATE_WEIGHTS && mj_getPluginConfig(m, instance, "weights")) {
-    parse_numbers(m, instance, "weights", plugin_state + STATE_WEIGHTS, n - STATE_WEIGHTS);
+  if (nweight > 0 && mj_getPluginConfig(m, instance, "weights")) {
+    parse_numbers(m, instance, "weights", plugin_state + STATE_WEIGHTS, nweight);
   }
 }
 

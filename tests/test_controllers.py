@@ -390,7 +390,8 @@ def test_documented_defaults():
     assert {name: item.scale for name, item in controllers.INPUTS.items()} == pytest.approx({
         "pitch": math.pi / 2, "altitude": 0.1, "flap": math.pi / 2, "flap_state": 1.0,
         "forward_velocity": 2.0, "vertical_velocity": 1.0, "pitch_rate": 30.0,
-        "roll": math.pi / 2, "roll_rate": 30.0, "yaw_rate": 10.0})
+        "roll": math.pi / 2, "roll_rate": 30.0, "yaw_rate": 10.0, "target_forward": 1.0,
+        "target_left": 1.0, "target_up": 1.0, "target_distance": 1.0})
     assert (cruise.target_speed_m_s, cruise.altitude_tolerance_m, cruise.speed_tolerance_m_s,
             cruise.power_scale_w_kg) == (1.5, 0.05, 0.5, 20.0)
 

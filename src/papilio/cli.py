@@ -7,16 +7,17 @@ import math
 import pathlib
 import sys
 
-from papilio import (aero, config, controllers, drive, evaluation, experiments, fast, fitness,
-                     flapping, gltf, model, morphology, networks, optimization, optimizers,
-                     presets, replay, runs, simulation, stability, sweep, trajectory, video,
-                     viewer)
+from papilio import (aero, config, controllers, course, drive, evaluation, experiments, fast,
+                     fitness, flapping, gltf, model, morphology, networks, optimization,
+                     optimizers, presets, replay, runs, simulation, stability, sweep, tasks,
+                     trajectory, video, viewer)
 
 _ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
            flapping.FlappingError, aero.AeroError, model.ModelError, simulation.SimulationError,
            optimization.OptimizationError, optimizers.OptimizerError, drive.DriveError,
            evaluation.ExecutorError, replay.ReplayError, video.VideoError, viewer.ViewerError,
-           gltf.GltfError, trajectory.TrajectoryError, sweep.SweepError, OSError)
+           gltf.GltfError, trajectory.TrajectoryError, sweep.SweepError, tasks.TaskError,
+           course.CourseError, OSError)
 
 
 def _positive(text: str) -> float:
@@ -57,6 +58,16 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
                         help="physics time step, s (default 1/1.2e4 = 8.33e-5)")
 
 
+def _add_task_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", metavar="|".join(tasks.NAMES),
+                        help="what the flight is for (papilio.tasks): its fitness, termination"
+                             " and observations; a config with the paper's network gets the"
+                             " task's mlp")
+    parser.add_argument("--targets", type=pathlib.Path, metavar="FILE",
+                        help="the waypoints task's course: a CSV of x, y, z rows (m, relative"
+                             " to the start)")
+
+
 def _add_fast_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fast", action="store_true",
                         help=f"fast mode: dt {fast.FAST_DT_S:.3g} s (3x the paper's) with"
@@ -84,6 +95,14 @@ def _run_config(args: argparse.Namespace) -> config.RunConfig:
         overrides["flight"] = flight
     base = config.load(args.config) if args.config else None
     run_config = config.from_dict(overrides, base)
+    task, targets = getattr(args, "task", None), getattr(args, "targets", None)
+    if targets is not None and (task or run_config.task.name) != "waypoints":
+        raise tasks.TaskError("--targets gives the waypoints task's course: add --task waypoints")
+    if getattr(args, "weights", None) and task is not None:
+        tasks.check_weights(run_config, task)  # the config is the weights' own
+    if task is not None or targets is not None:
+        run_config = tasks.apply(run_config, task or run_config.task.name,
+                                 course.load(targets) if targets is not None else None)
     if getattr(args, "fast", False):
         if args.dt is not None:
             raise config.ConfigError(f"--fast sets the time step ({fast.FAST_DT_S:.4g} s):"
@@ -151,7 +170,7 @@ def _optimize(args: argparse.Namespace) -> int:
         given = (args.seed, args.particles, args.iterations, args.optimizer, args.fitness,
                  args.controller)
         if (args.config or args.preset or args.duration or args.dt or args.start or args.fast
-                or any(value is not None for value in given)):
+                or args.task or args.targets or any(value is not None for value in given)):
             raise config.ConfigError("--resume continues a run with its own config.toml:"
                                      " give no other settings")
         run_config = config.load(args.resume / experiments.CONFIG)
@@ -361,11 +380,13 @@ def parser() -> argparse.ArgumentParser:
                           " (an mlp's also the flapping; its config.toml unless --config is"
                           " given), or a network shipped with papilio by name:"
                           f" {', '.join(networks.names()) or 'none'}")
+    _add_task_options(fly)
     _add_fast_option(fly)
     fly.set_defaults(run=_fly)
 
     opt = commands.add_parser("optimize", help="experiment 2: the feathering network by PSO")
     _add_config_options(opt)
+    _add_task_options(opt)
     _add_fast_option(opt)
     opt.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/optimize"),
                      help="run folder to write (default runs/optimize)")

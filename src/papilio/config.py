@@ -19,7 +19,7 @@ from typing import Any, Callable
 import tomli_w
 
 from papilio import (aero, controllers, fitness, flapping, model, morphology, optimizers,
-                     presets, simulation)
+                     presets, simulation, tasks)
 
 
 class ConfigError(ValueError):
@@ -43,6 +43,7 @@ class RunConfig:
     controller: controllers.ControllerParams = dataclasses.field(
         default_factory=controllers.ControllerParams)
     cruise: fitness.CruiseParams = dataclasses.field(default_factory=fitness.CruiseParams)
+    task: tasks.TaskParams = dataclasses.field(default_factory=tasks.TaskParams)
 
     def validate(self) -> None:
         """Check every section; raise ConfigError with the first problem."""
@@ -72,9 +73,10 @@ class RunConfig:
                 self.butterfly.flap_range_rad)
             morphology.wing_outline(self.butterfly)
             morphology.body_mesh(self.butterfly)
+            tasks.check(self)
         except (morphology.MorphologyError, aero.AeroError, model.ModelError,
                 flapping.FlappingError, simulation.SimulationError, optimizers.OptimizerError,
-                fitness.FitnessError, controllers.ControllerError) as error:
+                fitness.FitnessError, controllers.ControllerError, tasks.TaskError) as error:
             raise ConfigError(str(error)) from None
 
 
@@ -131,6 +133,15 @@ def _strings(value: Any) -> tuple[str, ...]:
     if not isinstance(value, (list, tuple)):
         raise TypeError("a list of strings")
     return tuple(_string(v) for v in value)
+
+
+def _points(value: Any) -> tuple[tuple[float, float, float], ...]:
+    try:
+        if not isinstance(value, list):
+            raise TypeError
+        return tuple(_numbers(p, 3) for p in value)
+    except TypeError:
+        raise TypeError("a list of points [x, y, z] (m)") from None
 
 
 def _plain(name: str, parse: Callable[[Any], Any], dump: Callable[[Any], Any] = lambda v: v
@@ -229,6 +240,12 @@ _SECTIONS: dict[str, dict[str, _Converter]] = {
         "altitude_tolerance_m": _plain("altitude_tolerance_m", _number),
         "speed_tolerance_m_s": _plain("speed_tolerance_m_s", _number),
         "power_scale_w_kg": _plain("power_scale_w_kg", _number),
+        "course_tolerance_m": _plain("course_tolerance_m", _number),
+    },
+    "task": {
+        "name": _plain("name", _string),
+        "targets_m": _plain("targets_m", _points, lambda v: [list(p) for p in v]),
+        "radius_m": _plain("radius_m", _number),
     },
 }
 
@@ -244,12 +261,24 @@ def _section(config: RunConfig, section: str) -> Any:
     return getattr(config, section)
 
 
+def controller_from_dict(table: dict[str, Any]) -> controllers.ControllerParams:
+    """The [controller] of a TOML-shaped table, checked on its own (without the
+    run it belongs to, e.g. the network a best_weights.json names)."""
+    params = _apply({"controller": table}, RunConfig()).controller
+    try:
+        params.validate()
+    except controllers.ControllerError as error:
+        raise ConfigError(str(error)) from None
+    return params
+
+
 def from_dict(table: dict[str, Any], base: RunConfig | None = None) -> RunConfig:
     """A RunConfig from a TOML-shaped dict; keys not given keep base's values.
 
     A table that names a preset (papilio.presets) starts from it instead of
     base: papilio's defaults with the keys the preset sets, and the table's
-    other keys on top; so no key of another preset lingers.
+    other keys on top; so no key of another preset lingers. A table that names
+    a task (task.name) is set up for it (papilio.tasks.apply).
     """
     base = base or RunConfig()
     unknown = set(table) - set(_SECTIONS) - {"preset"}
@@ -266,6 +295,18 @@ def from_dict(table: dict[str, Any], base: RunConfig | None = None) -> RunConfig
             raise ConfigError(str(error)) from None
         base = _apply(layer, RunConfig(preset=name))
     config = _apply(table, base)
+    task = table.get("task", {}).get("name") if isinstance(table.get("task"), dict) else None
+    if isinstance(task, str) and task in tasks.TASKS:
+        # a table that names a task gets its fitness, and its mlp, gust and course
+        # tolerance where it sets none (papilio.tasks.apply)
+        explicit = (table.get("optimize") or {}).get("fitness")
+        if explicit is not None and explicit != tasks.TASKS[task].fitness:
+            raise ConfigError(f"the {task} task scores with optimize.fitness"
+                              f" {tasks.TASKS[task].fitness!r}, not {explicit!r}")
+        try:
+            return tasks.apply(config, task)
+        except tasks.TaskError as error:
+            raise ConfigError(str(error)) from None
     config.validate()
     return config
 

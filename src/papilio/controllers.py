@@ -52,6 +52,15 @@ class Observation:
     yaw_rate_rad_s: np.ndarray | None = None
     """(n,) body angular velocity about its own z axis, nose to the left
     positive, rad/s; as forward_velocity_m_s."""
+    target_forward: np.ndarray | None = None
+    """(n,) the unit vector from the body's centre of mass to the course's next
+    point, along the body's x axis (forward); None without a course."""
+    target_left: np.ndarray | None = None
+    """(n,) the same along the body's y axis (left)."""
+    target_up: np.ndarray | None = None
+    """(n,) the same along the body's z axis (up)."""
+    target_distance_m: np.ndarray | None = None
+    """(n,) the distance to the next point, m; None without a course."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -180,6 +189,8 @@ class Input:
     """Its scale, in the field's unit. Assumption (papilio's, like the paper network's)."""
     velocity: bool = False
     """True for the velocities, which the simulation computes only when asked."""
+    course: bool = False
+    """True for the next waypoint's direction and distance, which need a course."""
 
 
 INPUTS: dict[str, Input] = {
@@ -193,6 +204,10 @@ INPUTS: dict[str, Input] = {
     "roll": Input("roll_rad", math.pi / 2),
     "roll_rate": Input("roll_rate_rad_s", 30.0, velocity=True),  # as the pitch rate
     "yaw_rate": Input("yaw_rate_rad_s", 10.0, velocity=True),  # a turn of 90 deg in 0.16 s
+    "target_forward": Input("target_forward", 1.0, course=True),
+    "target_left": Input("target_left", 1.0, course=True),
+    "target_up": Input("target_up", 1.0, course=True),
+    "target_distance": Input("target_distance_m", 1.0, course=True),  # a course's legs
 }
 """The mlp's inputs by name (config ``controller.inputs``)."""
 DEFAULT_INPUTS = ("pitch", "altitude", "flap", "flap_state", "forward_velocity",

@@ -25,7 +25,7 @@ import mujoco
 from mujoco import batch as mjbatch
 import numpy as np
 
-from papilio import _native, controllers, fitness, flapping, model, simulation
+from papilio import _native, controllers, course, fitness, flapping, model, simulation
 
 if TYPE_CHECKING:
     from papilio import config
@@ -45,11 +45,15 @@ FEATHER = slice(12, 14)
 AMPLITUDE, OFFSET = slice(14, 18), slice(18, 22)
 """Amplitude factors and offsets: left from, to; right from, to."""
 LAST_CONTROL, LAST_STEP, STARTED = 22, 23, 24
-WEIGHTS = 25
-"""Where the network's weights start in the instance's plugin_state."""
+NEXT_TARGET, CLOSEST = 25, 26
+"""A course's next point, and the closest approach to it, m."""
+WEIGHTS = 27
+"""Where the network's weights start in the instance's plugin_state (a course's
+pass times follow them)."""
 STATUS_REASONS = {0: (simulation.TIME, ""), 1: (simulation.ALTITUDE, ""),
                   2: (simulation.NUMERICAL, "non-finite state"),
-                  3: (simulation.NUMERICAL, "body speed above {speed} m/s")}
+                  3: (simulation.NUMERICAL, "body speed above {speed} m/s"),
+                  4: (simulation.COMPLETE, "")}
 """Termination reason and failure text of each status value (the Python path's)."""
 FITNESS_NAMES = ("none", *fitness.FITNESSES)
 
@@ -66,10 +70,12 @@ def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve
                   flight: simulation.FlightParams,
                   controller: controllers.ControllerParams | None = None,
                   weights: np.ndarray | None = None, fitness_name: str = "none",
-                  cruise: fitness.CruiseParams | None = None) -> dict[str, str]:
+                  cruise: fitness.CruiseParams | None = None,
+                  course_: course.Course | None = None) -> dict[str, str]:
     """The papilio.drive config of a butterfly flying curve with flight's
     control period and limits, with controller's network and weights (None:
-    feathering held at 0), keeping the sums of fitness_name."""
+    feathering held at 0), keeping the sums of fitness_name, on course_'s
+    waypoints (None: none)."""
     if fitness_name not in FITNESS_NAMES:
         raise DriveError(f"unknown fitness {fitness_name!r}; choose one of:"
                          f" {', '.join(FITNESS_NAMES)}")
@@ -89,8 +95,13 @@ def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve
     if fitness_name in fitness.VARIANTS:
         config["level_band"] = repr(fitness.Eq5().level_band_m)
     if fitness_name == "cruise":
-        config["altitude_tolerance"] = repr(float((cruise or fitness.CruiseParams())
-                                                  .altitude_tolerance_m))
+        cruise = cruise or fitness.CruiseParams()
+        config["altitude_tolerance"] = repr(float(cruise.altitude_tolerance_m))
+        if cruise.course_tolerance_m > 0:
+            config["course_tolerance"] = repr(float(cruise.course_tolerance_m))
+    if course_ is not None:
+        config["targets"] = _numbers(course_.points)
+        config["target_radius"] = repr(float(course_.radius_m))
     if controller is None:
         return config
     controller.validate()
@@ -139,8 +150,9 @@ def standalone(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve,
     start as keyframe 'start'."""
     controller = run_config.controller if weights is not None else None
     fitness_name = run_config.optimize.fitness if weights is not None else "none"
+    course_ = run_config.task.course if run_config.task.flies_course else None
     config = plugin_config(butterfly, curve, run_config.flight, controller, weights,
-                           fitness_name, run_config.cruise)
+                           fitness_name, run_config.cruise, course_)
     flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
     return with_drive(butterfly, config, (flights.initial_qpos(), flights.initial_qvel()))
 
@@ -185,17 +197,27 @@ class DriveState:
     final_com_m: np.ndarray
     """(n, 3) centre of mass at the last counted step, relative to the start, m."""
     final_pitch_rad: np.ndarray
+    course_reached_s: np.ndarray | None = None
+    """(n, K) when each point of the course was passed, s (NaN: not); None without one."""
+    course_closest_m: np.ndarray | None = None
+    """(n,) the closest approach to the next point, m; None without a course."""
 
 
-def read_state(state: np.ndarray) -> DriveState:
-    """The DriveState of (n, nstate) rows of the drive's plugin_state."""
+def read_state(state: np.ndarray, nweight: int = 0, ntarget: int = 0) -> DriveState:
+    """The DriveState of (n, nstate) rows of the drive's plugin_state, whose
+    network has nweight weights and whose course ntarget points."""
     state = np.atleast_2d(state)
+    course_state = {}
+    if ntarget:
+        start = WEIGHTS + nweight
+        course_state = {"course_reached_s": state[:, start:start + ntarget].copy(),
+                        "course_closest_m": state[:, CLOSEST].copy()}
     return DriveState(status=state[:, STATUS].astype(int), steps=state[:, STEPS].astype(np.int64),
                       score=state[:, SCORE].copy(),
                       positive_work_j=state[:, POSITIVE_WORK].copy(),
                       net_work_j=state[:, NET_WORK].copy(),
                       final_com_m=state[:, FINAL_COM].copy(),
-                      final_pitch_rad=state[:, FINAL_PITCH].copy())
+                      final_pitch_rad=state[:, FINAL_PITCH].copy(), **course_state)
 
 
 def reason(status: int, divergence_speed_m_s: float) -> tuple[str, str]:
@@ -242,11 +264,13 @@ class CompiledFlights:
         self.controller = controller
         self.nthread = nthread
         config = plugin_config(flights.butterfly, flights.curve, flights.params, controller,
-                               fitness_name=fitness_name, cruise=cruise)
+                               fitness_name=fitness_name, cruise=cruise, course_=flights.course)
         self.butterfly = with_drive(flights.butterfly, config)
         self._state = state_slice(self.butterfly.model)
         self.nweight = controller.nweight if controller is not None else 0
-        held = self._state.stop - self._state.start - WEIGHTS  # the plugin's own count
+        self.ntarget = len(flights.course.targets_m) if flights.course is not None else 0
+        # the plugin's own count of weights
+        held = self._state.stop - self._state.start - WEIGHTS - self.ntarget
         if held != self.nweight:
             raise DriveError(f"the model's papilio.drive holds {held} weights; the network"
                              f" needs {self.nweight}")
@@ -272,7 +296,8 @@ class CompiledFlights:
         sim.bind("qvel")[:] = self.flights.initial_qvel()
         plugin_state = sim.bind("plugin_state")
         if self.nweight:
-            plugin_state[:, self._state.start + WEIGHTS:self._state.stop] = weights
+            start = self._state.start + WEIGHTS
+            plugin_state[:, start:start + self.nweight] = weights
         sim.forward()
         warnings = sim.warning[:, :, 1]
         terminated, failure = [simulation.TIME] * n, [""] * n
@@ -299,7 +324,7 @@ class CompiledFlights:
             active = active[~ended]
             if progress:
                 progress(step, nstep)
-        end = read_state(plugin_state[:, self._state])
+        end = read_state(plugin_state[:, self._state], self.nweight, self.ntarget)
         for flight in range(n):
             if end.status[flight]:
                 terminated[flight], failure[flight] = reason(end.status[flight],
@@ -320,4 +345,5 @@ def _record(end: DriveState, terminated: list[str], failure: list[str], dt_s: fl
         final_com_m=end.final_com_m, final_pitch_rad=end.final_pitch_rad,
         steps=end.steps, score=end.score, terminated=terminated, failure=failure,
         dt_s=dt_s, flap_amplitude=sided, flap_offset_rad=sided,
-        positive_work_j=end.positive_work_j, net_work_j=end.net_work_j)
+        positive_work_j=end.positive_work_j, net_work_j=end.net_work_j,
+        course_reached_s=end.course_reached_s, course_closest_m=end.course_closest_m)

@@ -54,7 +54,7 @@ def flights_for(config_toml: str, nthread: int) -> simulation.Flights:
     """The Flights of a config, built once per process (workers reuse theirs)."""
     run_config = config_for(config_toml)
     butterfly, curve = experiments.build(run_config)
-    return simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread)
+    return experiments.flights_of(run_config, butterfly, curve, nthread=nthread)
 
 
 @functools.lru_cache(maxsize=4)
@@ -65,11 +65,10 @@ def compiled_for(config_toml: str, variant: str, nthread: int) -> drive.Compiled
                                  variant, run_config.cruise, nthread=nthread)
 
 
-def fitness_for(config_toml: str, variant: str) -> fitness.Eq5 | fitness.Cruise:
+def fitness_for(config_toml: str, variant: str
+                ) -> fitness.Eq5 | fitness.Cruise | fitness.Waypoints:
     """The fitness variant (optimize.fitness) for the flights of a config."""
-    run_config = config_for(config_toml)
-    return fitness.make(variant, run_config.flight, run_config.cruise,
-                        run_config.butterfly.total_mass_kg)
+    return experiments.fitness_of(config_for(config_toml), variant)
 
 
 def fly_weights(config_toml: str, weights: np.ndarray, variant: str, nthread: int,

@@ -32,6 +32,22 @@ def build(run_config: config.RunConfig) -> tuple[model.ButterflyModel, flapping.
     return butterfly, flapping.FlappingCurve.from_params(run_config.flapping)
 
 
+def flights_of(run_config: config.RunConfig, butterfly: model.ButterflyModel,
+               curve: flapping.FlappingCurve, nthread: int = 1) -> simulation.Flights:
+    """The Flights of a config's butterfly and curve, with its task's course."""
+    course = run_config.task.course if run_config.task.flies_course else None
+    return simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread,
+                              course=course)
+
+
+def fitness_of(run_config: config.RunConfig, name: str | None = None
+               ) -> fitness.Eq5 | fitness.Cruise | fitness.Waypoints:
+    """The fitness name (default optimize.fitness) of a config's flights."""
+    course = run_config.task.course if run_config.task.flies_course else None
+    return fitness.make(name or run_config.optimize.fitness, run_config.flight,
+                        run_config.cruise, run_config.butterfly.total_mass_kg, course=course)
+
+
 def fly(run_config: config.RunConfig, out: pathlib.Path, nthread: int = 1,
         overwrite: bool = False, progress: Callable[[int, int], None] | None = None,
         weights: np.ndarray | None = None) -> dict:
@@ -51,13 +67,12 @@ def fly(run_config: config.RunConfig, out: pathlib.Path, nthread: int = 1,
         butterfly, curve = build(run_config)
         params = run_config.flight
         trajectory.check_disk(out.parent, params, butterfly.model.nq, butterfly.model.nv)
-        flights = simulation.Flights(butterfly, curve, params, nthread=nthread)
+        flights = flights_of(run_config, butterfly, curve, nthread=nthread)
         controller = None
         if weights is not None:
             controller = controllers.make(run_config.controller, weights,
                                           butterfly.butterfly.feather_range_rad)
-        score = fitness.make(run_config.optimize.fitness, params, run_config.cruise,
-                             run_config.butterfly.total_mass_kg)
+        score = fitness_of(run_config)
         with runs.staged(out, overwrite) as stage:
             writer = trajectory.Writer(stage / TRAJECTORY, params.nsample)
             stats = analysis.SampleStats()
@@ -83,6 +98,10 @@ def fly(run_config: config.RunConfig, out: pathlib.Path, nthread: int = 1,
             }
             if isinstance(score, fitness.Cruise):
                 summary["cruise"] = score.figures(record)
+            if isinstance(score, fitness.Waypoints):
+                summary["course"] = score.figures(record)
+            if run_config.task.name != "none":
+                summary["task"] = run_config.task.name
             lift_time, lift = analysis.held_body_lift(butterfly, curve)
             summary["held_body_mean_lift_n"] = float(lift.mean())
             summary["weight_n"] = analysis.weight_n(butterfly)

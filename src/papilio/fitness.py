@@ -22,6 +22,19 @@ T_run: the configured flight time, s; u: mean forward speed, the final x over
 the time flown, m/s; p: mean positive mechanical power of the wing servos per
 kg of the butterfly's mass, W/kg. H is in [0, 1], deterministic; a numerical
 failure scores minus infinity, and the flight still ends only at |y| > 0.5 m.
+With a course tolerance, a step counts as level only if the flight is also
+within that distance of its straight course (|lateral| <= tol), the gust task's
+"hold course and altitude".
+
+Waypoints (``waypoints``, Waypoints): a course of K points passed in order
+(papilio.course),
+
+    H = k + (1 - d / l, within [0, 1]) for k < K,   H = K + (T_run - t_K) / T_run for k = K
+
+k: points passed; d: the closest approach to the next point, l: the length of
+the leg to it (from the point before, or the start); t_K: when the last point
+was passed, s. H is in [0, K + 1]: each point counts one, getting closer to the
+next counts up to one more, and finishing sooner a fraction more.
 """
 
 from __future__ import annotations
@@ -32,12 +45,13 @@ from typing import ClassVar
 
 import numpy as np
 
+from papilio import course as course_
 from papilio import simulation
 
 PAPER_DT_S = 1e-4 / 1.2
 """The paper's time step, s: the unit of H's sum."""
 VARIANTS = ("literal", "corrected")
-FITNESSES = (*VARIANTS, "cruise")
+FITNESSES = (*VARIANTS, "cruise", "waypoints")
 """Every fitness by name (config ``optimize.fitness``)."""
 
 
@@ -104,12 +118,21 @@ class CruiseParams:
     band of Ooe et al.'s eq. 5."""
     speed_tolerance_m_s: float = 0.5
     """Speed error at which the speed factor is 1/2, m/s. Assumption."""
+    course_tolerance_m: float = 0.0
+    """|y - start|, the distance from the straight course along x, up to which a
+    step counts as level too, m; 0: not checked (the cruise task's). Assumption:
+    the gust task's 0.1 m, the radius of a waypoint."""
     power_scale_w_kg: float = 20.0
     """Mean positive servo power per kg at which the power factor is 1/2, W/kg
     (the power's weight: lower weighs it more). Source: about Dudley 1991's
     20.2 W/kg for butterflies with no elastic storage (12.5 W/kg with perfect)."""
 
     def validate(self) -> None:
+        value = self.course_tolerance_m
+        if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)
+                                           and value >= 0):
+            raise FitnessError("cruise.course_tolerance_m must be a finite number >= 0 (0: not"
+                               f" checked), got {value!r}")
         for name, high in (("target_speed_m_s", 100.0), ("altitude_tolerance_m", math.inf),
                            ("speed_tolerance_m_s", math.inf), ("power_scale_w_kg", math.inf)):
             value = getattr(self, name)
@@ -139,9 +162,19 @@ class Cruise:
     def __post_init__(self):
         self.params.validate()
 
-    def __call__(self, forward_m: np.ndarray, altitude_m: np.ndarray) -> np.ndarray:
-        """(m, k) seconds of each step spent within the altitude tolerance."""
-        return np.where(np.abs(altitude_m) <= self.params.altitude_tolerance_m, self.dt_s, 0.0)
+    @property
+    def needs_lateral(self) -> bool:
+        """Whether the per-step terms need the flight's distance from its course."""
+        return self.params.course_tolerance_m > 0
+
+    def __call__(self, forward_m: np.ndarray, altitude_m: np.ndarray,
+                 lateral_m: np.ndarray | None = None) -> np.ndarray:
+        """(m, k) seconds of each step spent within the altitude tolerance (and,
+        with a course tolerance, within it of the course: lateral_m, (m, k))."""
+        level = np.abs(altitude_m) <= self.params.altitude_tolerance_m
+        if self.needs_lateral:
+            level &= np.abs(lateral_m) <= self.params.course_tolerance_m
+        return np.where(level, self.dt_s, 0.0)
 
     def factors(self, record: simulation.FlightRecord) -> dict[str, np.ndarray]:
         """The terms of H for each flight, (n,) each: level_time_s, level_fraction,
@@ -179,6 +212,52 @@ class Cruise:
                               * terms["power_factor"])
 
 
+@dataclasses.dataclass(frozen=True)
+class Waypoints:
+    """The waypoints fitness (module docstring), from a record's course progress."""
+
+    needs_power: ClassVar[bool] = False
+    needs_lateral: ClassVar[bool] = False
+    course: course_.Course
+    duration_s: float
+    """The configured flight time T_run, s."""
+
+    def __call__(self, forward_m: np.ndarray, altitude_m: np.ndarray,
+                 lateral_m: np.ndarray | None = None) -> np.ndarray:
+        """No per-step terms: H comes from the course's progress."""
+        return np.zeros_like(forward_m)
+
+    def factors(self, record: simulation.FlightRecord) -> dict[str, np.ndarray]:
+        """passed (n,), closest_m (n,), reached_s (n, K) of each flight."""
+        if record.course_reached_s is None:
+            raise FitnessError("the waypoints fitness needs flights flown with a course")
+        reached = record.course_reached_s
+        return {"passed": np.isfinite(reached).sum(axis=1), "closest_m": record.course_closest_m,
+                "reached_s": reached}
+
+    def flight_fitness(self, record: simulation.FlightRecord) -> np.ndarray:
+        """(n,) H of each flight; -inf on failure."""
+        terms = self.factors(record)
+        passed, count = terms["passed"], len(self.course.targets_m)
+        legs = self.course.legs_m()
+        leg = legs[np.minimum(passed, count - 1)]
+        with np.errstate(invalid="ignore"):
+            closer = np.clip(1.0 - terms["closest_m"] / leg, 0.0, 1.0)
+        last = terms["reached_s"][:, -1]
+        sooner = np.where(passed == count, (self.duration_s - last) / self.duration_s, 0.0)
+        return flight_fitness(record, passed + np.where(passed < count, closer, 0.0) + sooner)
+
+    def figures(self, record: simulation.FlightRecord, flight: int = 0) -> dict:
+        """factors() of one flight, JSON-ready (NaN reach times as None)."""
+        terms = self.factors(record)
+        return {"passed": int(terms["passed"][flight]),
+                "points": len(self.course.targets_m),
+                "closest_to_next_m": (None if not np.isfinite(terms["closest_m"][flight])
+                                      else float(terms["closest_m"][flight])),
+                "reached_s": [None if math.isnan(t) else float(t)
+                              for t in terms["reached_s"][flight]]}
+
+
 def check(name: str) -> None:
     """Raise FitnessError unless name is one of FITNESSES."""
     if name not in FITNESSES:
@@ -186,10 +265,14 @@ def check(name: str) -> None:
 
 
 def make(name: str, flight: simulation.FlightParams, cruise: CruiseParams,
-         mass_kg: float) -> Eq5 | Cruise:
+         mass_kg: float, course: course_.Course | None = None) -> Eq5 | Cruise | Waypoints:
     """The fitness called name for flights run with flight's parameters
-    (cruise and mass_kg serve the cruise fitness)."""
+    (cruise and mass_kg serve the cruise fitness, course the waypoints one)."""
     check(name)
+    if name == "waypoints":
+        if course is None:
+            raise FitnessError("the waypoints fitness needs a course: task.targets_m")
+        return Waypoints(course, flight.duration_s)
     if name == "cruise":
         return Cruise(cruise, flight.duration_s, flight.dt_s, mass_kg)
     return Eq5.of_flight(flight, name)

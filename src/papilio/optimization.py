@@ -235,6 +235,8 @@ def _finish(run_config: config.RunConfig, config_toml: str, out: pathlib.Path,
     score = evaluation.fitness_for(config_toml, run_config.optimize.fitness)
     if isinstance(score, fitness.Cruise):
         summary["best_cruise"] = score.figures(record)
+    if isinstance(score, fitness.Waypoints):
+        summary["best_course"] = score.figures(record)
     weights = {
         "layout": "4-4-1 network: [0:16] hidden weights (unit i, input j at 4 i + j),"
                   " [16:20] hidden biases, [20:24] output weights, [24] output bias;"
@@ -280,7 +282,7 @@ def load_weights(run_dir: pathlib.Path,
     except (json.JSONDecodeError, KeyError, TypeError, ValueError):
         raise OptimizationError(f"{path} is corrupt") from None
     try:
-        network = config.from_dict({"controller": saved.get("controller", {})}).controller
+        network = config.controller_from_dict(saved.get("controller", {}))
     except config.ConfigError:
         raise OptimizationError(f"{path} is corrupt: its controller cannot be read") from None
     if weights.shape == (network.nweight,) and not np.all(np.isfinite(weights)):

@@ -31,12 +31,15 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from papilio import controllers, flapping
+from papilio import course as course_
 from papilio.model import ButterflyModel, ServoParams
 
 # termination reasons
 TIME = "time"
 ALTITUDE = "altitude"
 NUMERICAL = "numerical_failure"
+COMPLETE = "course_complete"
+"""A flight with a course ends when it has passed its last point."""
 
 _OPEN_LOOP_CHUNK_S = 1.0
 """Physics time per rollout call when the controller is open loop, s."""
@@ -219,6 +222,12 @@ class FlightRecord:
     (servo_power); None unless the flights were run with power=True."""
     net_work_j: np.ndarray | None = None
     """(n,) their net work, J; None unless run with power=True."""
+    course_reached_s: np.ndarray | None = None
+    """(n, K) when each flight passed each point of its course, s (NaN: not);
+    None without a course."""
+    course_closest_m: np.ndarray | None = None
+    """(n,) each flight's closest approach to the first point it did not pass, m
+    (inf once it passed them all); None without a course."""
 
     @property
     def sim_time_s(self) -> np.ndarray:
@@ -286,6 +295,11 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
 
 
+def _conjugate(quat: np.ndarray) -> np.ndarray:
+    """The inverse rotations of unit quaternions quat (..., 4) (w, x, y, z)."""
+    return quat * np.array([1.0, -1.0, -1.0, -1.0])
+
+
 def _rotate(quat: np.ndarray, vector: np.ndarray) -> np.ndarray:
     """Rotate vectors (3,) or (..., 3) by unit quaternions quat (..., 4) (w, x, y, z)."""
     u = quat[..., 1:]
@@ -314,8 +328,14 @@ class Flights:
     """
 
     def __init__(self, butterfly: ButterflyModel, curve: flapping.FlappingCurve,
-                 params: FlightParams, nthread: int = 0):
+                 params: FlightParams, nthread: int = 0,
+                 course: course_.Course | None = None):
         params.validate()
+        if course is not None:
+            try:
+                course.validate()
+            except course_.CourseError as error:
+                raise SimulationError(str(error)) from None
         model = butterfly.model
         if not math.isclose(model.opt.timestep, params.dt_s, rel_tol=1e-12):
             raise SimulationError(
@@ -329,6 +349,8 @@ class Flights:
         self.curve = curve
         self.params = params
         self.nthread = nthread
+        self.course = course
+        """The waypoints each flight flies (observed, tracked, ended on); None: none."""
         self.control_steps = params.steps(params.control_dt_s, "control_dt_s")
         self.record_steps = params.steps(params.record_dt_s, "record_dt_s")
         body = model.body(butterfly.body_id)
@@ -452,6 +474,8 @@ class Flights:
         window = p.nsample if sink is None else min(
             p.nsample, chunk // self.record_steps + 2 + _WINDOW_SAMPLES)
         raw = _Raw(n, window, model.nq, model.nv, power)
+        progress_ = course_.Progress(n, self.course) if self.course is not None else None
+        raw.course = progress_
         raw.store(np.arange(n), 0, self._qpos0, self._qvel0,
                   sim.bind("qfrc_passive")[:, 0:3], 0.0, _UNMODULATED)
         raw.final_qpos[:] = self._qpos0
@@ -475,7 +499,8 @@ class Flights:
             if (step + k) // self.record_steps >= raw.base + window:
                 self._hand_over(raw, sink, com0, step // self.record_steps + 1)
             if step == 0 or (controller.closed_loop and step % self.control_steps == 0):
-                output = controller(self._observe(step, active, state, altitude, velocity))
+                output = controller(self._observe(step, active, state, altitude, velocity,
+                                                  progress_))
                 if isinstance(output, controllers.Command):
                     if not controller.closed_loop:
                         raise SimulationError("a controller that modulates the flapping must"
@@ -509,7 +534,7 @@ class Flights:
             if warnings.sum() != warnings_before:  # a warning ends its flight, so every
                 warned = warnings[active].sum(axis=1) > 0  # count here is from this chunk
             ended, chunk_altitude = self._end_flights(raw, active, step, k, out, com0, feather,
-                                                      stroke, warned, failed, score)
+                                                      stroke, warned, failed, score, progress_)
             step += k
             state = out["qpos"][~ended, -1]
             if observes_velocity:
@@ -532,16 +557,25 @@ class Flights:
         raw.shift(count)
 
     def _observe(self, step: int, flights: np.ndarray, qpos: np.ndarray,
-                 altitude: np.ndarray, qvel: np.ndarray | None) -> controllers.Observation:
-        """The observation of flights at step; with their qvel, their velocities too."""
+                 altitude: np.ndarray, qvel: np.ndarray | None,
+                 progress_: course_.Progress | None = None) -> controllers.Observation:
+        """The observation of flights at step; with their qvel, their velocities
+        too; with a course's progress, the next point seen from the body."""
         rates = {}
+        if progress_ is not None:
+            com = self._com(qpos) - self._com(self._qpos0)
+            seen = _rotate(_conjugate(qpos[:, 3:7]), progress_.target(flights) - com)
+            distance = np.linalg.norm(seen, axis=1)
+            direction = seen / np.maximum(distance, 1e-12)[:, None]
+            rates.update(target_forward=direction[:, 0], target_left=direction[:, 1],
+                         target_up=direction[:, 2], target_distance_m=distance)
         if qvel is not None:
             forward, vertical = self._com_velocity_xz(qpos, qvel)
             # the free joint's angular velocity is in the body frame, whose y axis
             # points left: nose up is a negative rotation about it
-            rates = {"forward_velocity_m_s": forward, "vertical_velocity_m_s": vertical,
-                     "pitch_rate_rad_s": -qvel[:, 4], "roll_rate_rad_s": qvel[:, 3],
-                     "yaw_rate_rad_s": qvel[:, 5]}
+            rates.update(forward_velocity_m_s=forward, vertical_velocity_m_s=vertical,
+                         pitch_rate_rad_s=-qvel[:, 4], roll_rate_rad_s=qvel[:, 3],
+                         yaw_rate_rad_s=qvel[:, 5])
         return controllers.Observation(
             time_s=step * self.params.dt_s,
             flight=flights,
@@ -554,7 +588,8 @@ class Flights:
 
     def _end_flights(self, raw: "_Raw", active: np.ndarray, step: int, k: int, out: dict,
                      com0: np.ndarray, feather: np.ndarray, stroke: np.ndarray,
-                     warned: np.ndarray, failed: dict[int, str], score: StepScore | None
+                     warned: np.ndarray, failed: dict[int, str], score: StepScore | None,
+                     progress_: course_.Progress | None = None
                      ) -> tuple[np.ndarray, np.ndarray]:
         """Store this chunk's samples and end the flights that stop in it.
 
@@ -562,7 +597,8 @@ class Flights:
         chunk are looked at one by one. feather: (n, 2) every flight's feathering
         commands; stroke: (m, k, 2, 2) the flights' flapping amplitude factor and
         offset of each wing after each substep; with out's
-        actuator_force, the servos' work is summed too.
+        actuator_force, the servos' work is summed too; with a course's progress,
+        the flights walk it, and one that passes its last point ends there.
 
         Returns:
           a bool mask over active of the flights that ended, and the
@@ -589,10 +625,21 @@ class Flights:
                 finite = np.isfinite(qpos).all(axis=-1) & np.isfinite(qvel).all(axis=-1)
                 speed2 = np.einsum("mki,mki->mk", qvel[..., 0:3], qvel[..., 0:3])
                 bad = ~finite | (speed2 > p.divergence_speed_m_s**2)
-            terms = score(com_x - com0[0], altitude) if score is not None else None
+            terms = None
+            if score is not None and getattr(score, "needs_lateral", False):
+                lateral = self._com(qpos)[..., 1] - com0[1]
+                terms = score(com_x - com0[0], altitude, lateral)
+            elif score is not None:
+                terms = score(com_x - com0[0], altitude)
+            if progress_ is not None:
+                track = self._com(qpos) - com0
+                complete_at = progress_.walk(active, track, step, p.dt_s, commit=False)
+            else:
+                complete_at = np.full(len(active), k + 1)
             work = (servo_power(self.butterfly.model, out["actuator_force"], qvel) * p.dt_s
                     if raw.work is not None else None)
-        stops = (bad.any(axis=1) | high.any(axis=1) | warned) & ~raised
+        stops = (bad.any(axis=1) | high.any(axis=1) | warned | (complete_at <= k)) & ~raised
+        counted = np.full(len(active), k)  # steps of the chunk each flight lives
         # substep j of the chunk ends at global step step + j + 1
         sample_at = np.flatnonzero((step + np.arange(1, k + 1)) % self.record_steps == 0)
         samples = (step + sample_at + 1) // self.record_steps
@@ -623,6 +670,9 @@ class Flights:
                        else f"body speed above {p.divergence_speed_m_s} m/s")
             if len(first_high) and first_high[0] < stop:
                 stop, reason, why = int(first_high[0]) + 1, ALTITUDE, ""
+            if complete_at[i] <= stop and reason != NUMERICAL:  # the last point's step counts
+                stop, reason, why = int(complete_at[i]), COMPLETE, ""
+            counted[i] = stop
             # samples are states that lived: not the one that left the band
             keep = sample_at[sample_at < (stop - 1 if reason == ALTITUDE else stop)]
             if stop > 0 and finite[i, stop - 1]:
@@ -636,6 +686,8 @@ class Flights:
                 raw.work[flight] += work[i, :stop].sum(axis=0)
             ended[i] = True
             raw.end(flight, step + stop, reason, why)
+        if progress_ is not None:
+            progress_.walk(active[~raised], track[~raised], step, p.dt_s, limit=counted[~raised])
         return ended, altitude
 
     def _record(self, raw: "_Raw", com0: np.ndarray, count: int | None = None
@@ -666,7 +718,9 @@ class Flights:
                 flap_offset_rad=raw.stroke[:, :count, :, 1],
                 flap_centre_rad=sum(self.curve.range_rad) / 2,
                 positive_work_j=None if raw.work is None else raw.work[:, 0],
-                net_work_j=None if raw.work is None else raw.work[:, 1])
+                net_work_j=None if raw.work is None else raw.work[:, 1],
+                course_reached_s=None if raw.course is None else raw.course.reached_s,
+                course_closest_m=None if raw.course is None else raw.course.closest_m)
 
 
 def _check_memory(needed: int, n: int, params: FlightParams) -> None:
@@ -836,6 +890,7 @@ class _Raw:
         self.work = np.zeros((n, 2)) if power else None  # positive, net, J
         self.terminated = [TIME] * n
         self.failure = [""] * n
+        self.course: course_.Progress | None = None  # the flights' progress on a course
 
     def store(self, flights, samples, qpos, qvel, force, feather, stroke) -> None:
         samples = samples - self.base

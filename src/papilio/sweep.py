@@ -40,8 +40,8 @@ import mujoco
 import numpy as np
 
 import papilio
-from papilio import (analysis, config, controllers, experiments, fitness, flapping, optimization,
-                     plots, runs, simulation)
+from papilio import (analysis, config, controllers, experiments, flapping, optimization, plots,
+                     runs)
 
 SPEC = "sweep.toml"
 LOG = "points.jsonl"
@@ -416,12 +416,10 @@ def fly_point(point: Point, weights: np.ndarray | None = None) -> dict:
             _write_stroke(point)
         run_config = config.from_dict(point.table)
         butterfly, curve = experiments.build(run_config)
-        params = run_config.flight
-        flights = simulation.Flights(butterfly, curve, params, nthread=1)
+        flights = experiments.flights_of(run_config, butterfly, curve)
         controller = None if weights is None else controllers.make(
             run_config.controller, weights, butterfly.butterfly.feather_range_rad)
-        score = fitness.make(run_config.optimize.fitness, params, run_config.cruise,
-                             run_config.butterfly.total_mass_kg)
+        score = experiments.fitness_of(run_config)
         stats = analysis.SampleStats()
         flight = flights.run(1, controller, sink=stats, score=score,
                              power=score.needs_power)
@@ -586,7 +584,7 @@ def network(spec: SweepSpec) -> controllers.ControllerParams:
     """The controller every point flies given weights with: the spec's
     [base.controller] (the paper's 4-4-1 without one)."""
     try:
-        return config.from_dict({"controller": spec.base.get("controller", {})}).controller
+        return config.controller_from_dict(spec.base.get("controller", {}))
     except config.ConfigError as error:
         raise SweepError(f"[base.controller]: {error}") from None
 

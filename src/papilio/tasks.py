@@ -1,0 +1,173 @@
+"""Tasks: what a flight is for, chosen by name (config section ``[task]``).
+
+A task brings its fitness, its termination and what its controller observes:
+
+- ``cruise``: level flight at a target speed (the cruise fitness; the flight
+  ends when it leaves the altitude band);
+- ``waypoints``: pass a course of 3-D points in order, each within a radius
+  (papilio.course; the waypoints fitness; the flight ends when it passes the
+  last point or leaves the altitude band; the controller sees the next point's
+  direction and distance in the body frame);
+- ``gust``: hold course and altitude through a gust (the ``[gust]`` section;
+  the cruise fitness counting only the steps within the altitude tolerance and
+  within cruise.course_tolerance_m of the straight course).
+
+``apply`` sets a config up for a task: its fitness, and, where the config
+keeps the paper's network, an mlp with the task's inputs and per-side outputs.
+``none`` (the default) leaves everything to ``optimize.fitness``, as before
+tasks existed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING
+
+from papilio import controllers, course, wind
+
+if TYPE_CHECKING:
+    from papilio import config
+
+
+class TaskError(ValueError):
+    """An unknown task, or a config that does not fit its task; the message says what."""
+
+
+_BODY = ("pitch", "roll", "altitude", "forward_velocity", "vertical_velocity", "pitch_rate",
+         "roll_rate", "yaw_rate", "flap_state")
+_TARGET = ("target_forward", "target_left", "target_up", "target_distance")
+_PER_SIDE = ("feathering_left", "feathering_right", "flap_offset_left", "flap_offset_right",
+             "flap_amplitude_left", "flap_amplitude_right")
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """One task of the registry."""
+
+    name: str
+    description: str
+    fitness: str
+    """Its fitness (papilio.fitness.FITNESSES)."""
+    inputs: tuple[str, ...]
+    """The mlp inputs apply() gives it."""
+    outputs: tuple[str, ...]
+    """The mlp outputs apply() gives it."""
+    course: bool = False
+    """Whether it flies a course (task.targets_m)."""
+    gust: bool = False
+    """Whether it needs a gust ([gust])."""
+
+
+TASKS = {
+    "cruise": Task("cruise", "level flight at a target speed", "cruise",
+                   controllers.DEFAULT_INPUTS, controllers.SHARED_OUTPUTS),
+    "waypoints": Task("waypoints", "pass 3-D points in order, each within a radius",
+                      "waypoints", _BODY + _TARGET, _PER_SIDE, course=True),
+    "gust": Task("gust", "hold course and altitude through a gust", "cruise", _BODY, _PER_SIDE,
+                 gust=True),
+}
+"""The tasks by name (config ``task.name``, ``--task``)."""
+NAMES = ("none", *TASKS)
+
+DEFAULT_GUST = wind.GustParams(kind="1-cos", start_s=1.0, duration_s=0.5,
+                               velocity_m_s=(0.0, 0.5, 0.0))
+"""The gust task's gust where the config gives none: 0.5 m/s from the side
+(the left) at its peak, 1 s into the flight, for 0.5 s. Assumption."""
+GUST_COURSE_TOLERANCE_M = 0.1
+"""The gust task's course tolerance where the config gives none, m: a waypoint's radius."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskParams:
+    """The task of a run (config section ``[task]``)."""
+
+    name: str = "none"
+    """One of NAMES; 'none': no task, optimize.fitness decides."""
+    targets_m: tuple[tuple[float, float, float], ...] = ()
+    """waypoints: the course's points, relative to the start's centre of mass,
+    world frame, m (``--targets FILE`` reads them from a CSV)."""
+    radius_m: float = 0.1
+    """waypoints: how close to pass a point, m. Source: the target of 0.1 m."""
+
+    def validate(self) -> None:
+        if self.name not in NAMES:
+            raise TaskError(f"unknown task {self.name!r}; choose one of: {', '.join(NAMES)}")
+        if self.name == "waypoints":
+            try:
+                self.course.validate()
+            except course.CourseError as error:
+                raise TaskError(f"the waypoints task: {error}") from None
+        elif self.targets_m:
+            raise TaskError(f"task.targets_m belongs to the waypoints task, not {self.name!r}")
+
+    @property
+    def course(self) -> course.Course:
+        """The course of the targets."""
+        return course.Course(tuple(tuple(float(v) for v in p) for p in self.targets_m),
+                             self.radius_m)
+
+    @property
+    def flies_course(self) -> bool:
+        return self.name != "none" and TASKS[self.name].course
+
+
+def check(run_config: "config.RunConfig") -> None:
+    """Raise TaskError where the config does not fit its task."""
+    params = run_config.task
+    params.validate()
+    uses_target = [name for name in run_config.controller.inputs
+                   if controllers.INPUTS[name].course] if run_config.controller.kind == "mlp" \
+        else []
+    if uses_target and not params.flies_course:
+        raise TaskError(f"controller input {uses_target[0]!r} needs a course: task.name ="
+                        " 'waypoints' with task.targets_m")
+    if params.name == "none":
+        if run_config.optimize.fitness == "waypoints":
+            raise TaskError("optimize.fitness 'waypoints' needs the waypoints task"
+                            " (task.name = 'waypoints', --task waypoints)")
+        return
+    task = TASKS[params.name]
+    if run_config.optimize.fitness != task.fitness:
+        raise TaskError(f"the {task.name} task scores with optimize.fitness {task.fitness!r},"
+                        f" not {run_config.optimize.fitness!r}")
+    if task.gust and run_config.aero.gust.kind == "none":
+        raise TaskError("the gust task needs a gust: a [gust] section with kind 1-cos or"
+                        " sharp-edged")
+
+
+def apply(run_config: "config.RunConfig", name: str,
+          targets_m: tuple[tuple[float, float, float], ...] | None = None
+          ) -> "config.RunConfig":
+    """run_config set up for task name: [task], its fitness, for a config that
+    keeps the paper's network the task's mlp, for the gust task a gust and a
+    course tolerance where it has none; with targets_m, the course's points."""
+    if name not in NAMES:
+        raise TaskError(f"unknown task {name!r}; choose one of: {', '.join(NAMES)}")
+    task_params = dataclasses.replace(run_config.task, name=name)
+    if targets_m is not None:
+        task_params = dataclasses.replace(task_params, targets_m=tuple(targets_m))
+    changes = {"task": task_params}
+    if name != "none":
+        task = TASKS[name]
+        changes["optimize"] = dataclasses.replace(run_config.optimize, fitness=task.fitness)
+        if run_config.controller.kind == "paper":
+            changes["controller"] = dataclasses.replace(
+                run_config.controller, kind="mlp", inputs=task.inputs, outputs=task.outputs)
+        if task.gust:
+            if run_config.aero.gust.kind == "none":
+                changes["aero"] = dataclasses.replace(run_config.aero, gust=DEFAULT_GUST)
+            if run_config.cruise.course_tolerance_m == 0:
+                changes["cruise"] = dataclasses.replace(
+                    run_config.cruise, course_tolerance_m=GUST_COURSE_TOLERANCE_M)
+    configured = dataclasses.replace(run_config, **changes)
+    configured.validate()
+    return configured
+
+
+def check_weights(trained: "config.RunConfig", flown: str) -> None:
+    """Raise TaskError if weights trained under config trained are flown for another task."""
+    if trained.task.name != flown:
+        raise TaskError(f"these weights were trained for task {trained.task.name!r}, not"
+                        f" {flown!r}: fly them with --task {trained.task.name}, or train a"
+                        f" network for {flown!r}")
+

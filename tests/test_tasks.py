@@ -1,0 +1,196 @@
+"""Tasks (papilio.tasks) and courses (papilio.course): fitness, termination,
+observations, the compiled path against the Python path, and bad input."""
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from papilio import cli, config, controllers, course, drive, experiments, fitness, simulation, tasks
+
+COURSE = ((0.3, 0.0, 0.0), (0.6, 0.05, 0.0), (0.9, 0.1, 0.0))
+
+
+def _waypoints(duration_s=1.0, targets=COURSE):
+    rc = config.from_dict({"preset": "swallowtail", "flight": {"duration_s": duration_s}})
+    return tasks.apply(rc, "waypoints", targets)
+
+
+def test_a_course_is_walked_in_order_within_its_radius():
+    progress = course.Progress(2, course.Course(((1.0, 0, 0), (1.0, 1.0, 0)), radius_m=0.1))
+    # flight 0 goes through the second point first, then the first, then the second
+    track0 = np.array([[1.0, 1.0, 0], [0.5, 0.5, 0], [0.95, 0.0, 0], [1.0, 0.5, 0],
+                       [1.0, 0.95, 0]])
+    track1 = np.array([[0.0, 0, 0], [0.5, 0, 0], [0.8, 0, 0], [0.85, 0, 0], [0.8, 0, 0]])
+    done = progress.walk(np.arange(2), np.stack([track0, track1]), first_step=10, dt_s=0.01)
+    np.testing.assert_allclose(progress.reached_s[0], [0.13, 0.15])  # steps 13 and 15
+    assert np.isnan(progress.reached_s[1]).all()
+    assert done.tolist() == [5, 6]  # flight 0 passed its last point at the chunk's 5th step
+    assert progress.next.tolist() == [2, 0]
+    assert progress.closest_m[1] == pytest.approx(0.15)  # its closest approach, at 0.85 m
+    assert progress.closest_m[0] == math.inf
+    # a look ahead keeps nothing; a limit stops the walk there
+    ahead = course.Progress(1, progress.course)
+    assert ahead.walk(np.arange(1), track0[None], 0, 0.01, commit=False).tolist() == [5]
+    assert ahead.next.tolist() == [0]
+    ahead.walk(np.arange(1), track0[None], 0, 0.01, limit=np.array([3]))
+    assert ahead.next.tolist() == [1]
+
+
+def test_the_waypoints_fitness_counts_points_closeness_and_time():
+    points = course.Course(((1.0, 0, 0), (1.0, 1.0, 0)))
+    score = fitness.Waypoints(points, duration_s=10.0)
+    record = simulation.FlightRecord(
+        time_s=np.zeros(0), qpos=np.zeros((3, 0, 1)), com_m=np.zeros((3, 0, 3)),
+        velocity_m_s=np.zeros((3, 0, 3)), pitch_rad=np.zeros((3, 0)),
+        flap_rad=np.zeros((3, 0, 2)), feather_rad=np.zeros((3, 0, 2)), flap_target_rad=np.zeros(0),
+        feather_target_rad=np.zeros((3, 0, 2)), aero_force_n=np.zeros((3, 0, 3)),
+        final_com_m=np.zeros((3, 3)), final_pitch_rad=np.zeros(3), steps=np.ones(3, int),
+        score=np.zeros(3), terminated=["time", "course_complete", "numerical_failure"],
+        failure=["", "", "x"], dt_s=1e-3,
+        course_reached_s=np.array([[2.0, np.nan], [2.0, 4.0], [np.nan, np.nan]]),
+        course_closest_m=np.array([0.25, np.inf, 0.5]))
+    # one point and 3/4 of the way to the next (leg 1 m); both and 6 s to spare; a failure
+    np.testing.assert_allclose(score.flight_fitness(record), [1.75, 2.6, -np.inf])
+    assert score.figures(record, 1) == {"passed": 2, "points": 2, "closest_to_next_m": None,
+                                          "reached_s": [2.0, 4.0]}
+
+
+def test_the_compiled_path_flies_a_course_as_the_python_path():
+    rc = _waypoints()
+    butterfly, curve = experiments.build(rc)
+    flights = experiments.flights_of(rc, butterfly, curve)
+    weights = np.random.default_rng(3).normal(0, 0.3, (4, rc.controller.nweight))
+    network = controllers.make(rc.controller, weights, butterfly.butterfly.feather_range_rad)
+    score = experiments.fitness_of(rc)
+    python = flights.run(4, network, score=score, sink=simulation.DISCARD)
+    compiled = drive.CompiledFlights(flights, rc.controller, "waypoints", nthread=1).run(weights)
+    assert compiled.terminated == python.terminated
+    assert compiled.steps.tolist() == python.steps.tolist()
+    np.testing.assert_allclose(compiled.course_reached_s, python.course_reached_s, atol=1e-12)
+    np.testing.assert_allclose(compiled.course_closest_m, python.course_closest_m, atol=1e-9)
+    h = score.flight_fitness(python)
+    np.testing.assert_allclose(score.flight_fitness(compiled), h, atol=1e-9)
+    assert np.isfinite(python.course_reached_s).any()  # some pass a point
+
+
+def test_a_flight_ends_on_the_step_it_passes_its_last_point():
+    plain = _waypoints(duration_s=0.3)
+    butterfly, curve = experiments.build(plain)
+    free = simulation.Flights(butterfly, curve, plain.flight, nthread=1).run(1)
+    # a single point on the flapping-only flight's own track, 0.2 s in
+    point = tuple(free.com_m[0, 200])
+    rc = _waypoints(duration_s=0.3, targets=(point,))
+    flights = experiments.flights_of(rc, butterfly, curve)
+    python = flights.run(1, sink=simulation.DISCARD)
+    compiled = drive.CompiledFlights(flights, fitness_name="waypoints").run(n=1)
+    assert python.terminated == compiled.terminated == [simulation.COMPLETE]
+    assert python.steps.tolist() == compiled.steps.tolist()
+    end = python.steps[0] * rc.flight.dt_s
+    assert end < 0.2 and python.course_reached_s[0, 0] == pytest.approx(end)
+    distance = np.linalg.norm(free.com_m[0] - np.array(point), axis=1)
+    first = np.flatnonzero(distance <= 0.1)[0]  # the first 1 ms sample within the radius
+    assert (first - 1) * 1e-3 < end <= first * 1e-3
+
+
+def test_the_controller_sees_the_next_point_from_the_body():
+    seen = []
+
+    class Spy:
+        closed_loop = True
+        observes_velocity = False
+
+        def __call__(self, observation):
+            seen.append(observation)
+            return np.zeros(len(observation.flight))
+
+    rc = _waypoints(duration_s=0.002, targets=((0.0, 0.5, 0.0),))  # half a metre to the left
+    rc = dataclasses.replace(rc, flight=dataclasses.replace(rc.flight, initial_pitch_rad=0.0))
+    butterfly, curve = experiments.build(rc)
+    experiments.flights_of(rc, butterfly, curve).run(1, Spy(), sink=simulation.DISCARD)
+    first = seen[0]
+    assert first.target_distance_m[0] == pytest.approx(0.5, abs=1e-12)
+    assert first.target_left[0] == pytest.approx(1.0, abs=1e-12)
+    assert abs(first.target_forward[0]) < 1e-12 and abs(first.target_up[0]) < 1e-12
+
+
+def test_the_gust_task_holds_course_and_altitude_on_both_paths():
+    rc = tasks.apply(config.from_dict({"preset": "swallowtail", "flight": {"duration_s": 0.3}}),
+                     "gust")
+    assert rc.aero.gust == tasks.DEFAULT_GUST
+    assert rc.cruise.course_tolerance_m == tasks.GUST_COURSE_TOLERANCE_M
+    assert rc.controller.per_side and rc.optimize.fitness == "cruise"
+    narrow = dataclasses.replace(rc, cruise=dataclasses.replace(rc.cruise,
+                                                                course_tolerance_m=1e-4))
+    for setting in (rc, narrow):
+        butterfly, curve = experiments.build(setting)
+        flights = experiments.flights_of(setting, butterfly, curve)
+        weights = np.random.default_rng(2).normal(0, 0.3, (2, setting.controller.nweight))
+        network = controllers.make(setting.controller, weights,
+                                   butterfly.butterfly.feather_range_rad)
+        score = experiments.fitness_of(setting)
+        python = flights.run(2, network, score=score, sink=simulation.DISCARD, power=True)
+        compiled = drive.CompiledFlights(flights, setting.controller, "cruise",
+                                         setting.cruise, nthread=1).run(weights)
+        np.testing.assert_allclose(compiled.score, python.score, atol=1e-12)
+        if setting is narrow:  # a 0.1 mm course: the flights leave it at once
+            assert python.score.max() < 0.5 * rc.flight.duration_s
+
+
+@pytest.mark.parametrize("text, message", [
+    (None, "cannot read the targets file"),
+    ("1,2\n", ":1: a point needs 3 numbers x, y, z"),
+    ("x,y,z\n0,0,0\n1,a,2\n", ":3: x, y, z must be numbers"),
+    ("0,0,nan\n", "is not finite"),
+    ("# nothing\n", "holds no points"),
+])
+def test_a_bad_targets_file_is_refused_and_nothing_written(tmp_path, capsys, text, message):
+    targets = tmp_path / "course.csv"
+    if text is not None:
+        targets.write_text(text)
+    out = tmp_path / "run"
+    code = cli.main(["optimize", "--task", "waypoints", "--targets", str(targets), "--out",
+                     str(out), "--quiet"])
+    assert code == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--task", "dance"], "unknown task 'dance'; choose one of: none, cruise, waypoints, gust"),
+    (["--task", "waypoints"], "the waypoints task: task.targets_m must hold 1 to 256 points"),
+    (["--targets", "x.csv"], "--targets gives the waypoints task's course: add --task"),
+])
+def test_bad_task_options_are_refused(tmp_path, capsys, argv, message):
+    out = tmp_path / "run"
+    assert cli.main(["optimize", *argv, "--out", str(out), "--quiet"]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_weights_trained_for_another_task_are_refused(tmp_path, capsys):
+    targets = tmp_path / "course.csv"
+    targets.write_text("x,y,z\n0.3,0,0\n")
+    run = tmp_path / "trained"
+    assert cli.main(["optimize", "--preset", "swallowtail", "--task", "waypoints", "--targets",
+                     str(targets), "--duration", "0.05", "--particles", "2", "--iterations",
+                     "1", "--optimizer", "cmaes", "--out", str(run), "--quiet"]) == 0
+    trained = config.load(run / "config.toml")
+    assert trained.task.name == "waypoints" and trained.task.targets_m == ((0.3, 0.0, 0.0),)
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["best_course"]["points"] == 1
+    out = tmp_path / "fly"
+    assert cli.main(["fly", "--weights", str(run), "--task", "gust", "--out", str(out),
+                     "--quiet"]) == 2
+    assert "trained for task 'waypoints', not 'gust'" in capsys.readouterr().err
+    assert not out.exists()
+    assert cli.main(["fly", "--weights", str(run), "--task", "waypoints", "--out", str(out),
+                     "--quiet"]) == 0
+    assert json.loads((out / "summary.json").read_text())["course"]["points"] == 1
+
+
+def test_target_inputs_need_a_course():
+    with pytest.raises(config.ConfigError, match="controller input 'target_left' needs a course"):
+        config.from_dict({"controller": {"kind": "mlp", "inputs": ["pitch", "target_left"]}})

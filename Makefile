@@ -6,7 +6,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test bench install install-test os-gl os-test clean viewer
+.PHONY: demo test bench install install-gym install-test os-gl os-test clean viewer
 # a step that fails leaves no target behind, so the next make runs it again
 .DELETE_ON_ERROR:
 
@@ -25,7 +25,11 @@ $(BIN)/python:
 install: $(BIN)/python
 	$(BIN)/python -m pip install --quiet .
 
-# the test extras: pytest, Ray
+# the gymnasium environments (papilio.env)
+install-gym: $(BIN)/python
+	$(BIN)/python -m pip install --quiet ".[gym]"
+
+# the test extras: pytest, Ray, gymnasium
 install-test: $(BIN)/python
 	$(BIN)/python -m pip install --quiet ".[dev]"
 
@@ -64,10 +68,11 @@ viewer: web/node_modules
 test: os-test install-test $(BLENDER_VENV)/bpy-installed web/node_modules
 	$(BIN)/python -m pytest -q
 
-bench: os-gl install
+bench: os-gl install-gym
 	$(BIN)/python benchmarks/flight_speed.py
 	$(BIN)/python benchmarks/generation_speed.py
 	$(BIN)/python benchmarks/compiled_speed.py
+	$(BIN)/python benchmarks/env_speed.py
 
 clean:
 	rm -rf build runs .pytest_cache

@@ -62,7 +62,8 @@
 //   22 last control step, 23 last counted step, 24 started (1 after time 0),
 //   25 the course's next point, 26 closest approach to it (m),
 //   27... the network's weights (nweight), then when each point was passed
-//   (s, NaN until then; ntarget).
+//   (s, NaN until then; ntarget), then the points (x y z each; ntarget), set
+//   from config "targets" at reset: a host may give each simulation its own.
 //
 // Config attributes (all numbers SI, angles in rad):
 //   keyframes        "phase angle ..." of one wingbeat, phases in [0, 1)  required
@@ -72,7 +73,10 @@
 //   flap             the two flapping actuators    default "flap_left flap_right"
 //   feather          the two feathering actuators  default "feather_left feather_right"
 //   control_period   network period, s (a multiple of the time step)  default 1e-3
-//   network          none, paper or mlp                              default none
+//   network          none, paper, mlp or external: the host writes the six
+//                    per-side commands (feathering left, right, offset left,
+//                    right, rad; amplitude left, right) into the weights' place
+//                    of plugin_state before each control period  default none
 //   layers           units per layer, inputs to outputs (mlp; paper: 4 4 1)
 //   inputs           mlp inputs: pitch altitude flap flap_state forward_velocity
 //                    vertical_velocity pitch_rate roll roll_rate yaw_rate
@@ -129,7 +133,8 @@ enum {
 
 enum { FLYING = 0, LEFT_BAND = 1, NON_FINITE = 2, TOO_FAST = 3, COMPLETE = 4 };
 #define MAX_TARGETS 256  // papilio.course.MAX_TARGETS
-enum { NET_NONE = 0, NET_PAPER, NET_MLP };
+enum { NET_NONE = 0, NET_PAPER, NET_MLP, NET_EXTERNAL };
+#define NEXTERNAL 6  // the external commands: feathering, offset, amplitude, left and right
 enum { FIT_NONE = 0, FIT_LITERAL, FIT_CORRECTED, FIT_CRUISE, FIT_WAYPOINTS };
 enum { IN_PITCH = 0, IN_ALTITUDE, IN_FLAP, IN_FLAP_STATE, IN_FORWARD, IN_VERTICAL,
        IN_PITCH_RATE, IN_ROLL, IN_ROLL_RATE, IN_YAW_RATE, IN_TARGET_FORWARD, IN_TARGET_LEFT,
@@ -186,9 +191,8 @@ typedef struct {
   // termination and sums
   double altitude_limit, divergence_speed, level_band, altitude_tolerance, course_tolerance;
   int fitness;
-  // the course: ntarget points (x y z each, relative to the start), 0: none
+  // the course: ntarget points (in plugin_state), 0: none
   int ntarget;
-  double target[3 * MAX_TARGETS];
   double target_radius;
 } Drive;
 
@@ -480,9 +484,25 @@ static double feedforward(const Drive* drive, double angle, double rate, double 
 }
 
 static int read_network(const mjModel* m, int instance, Drive* drive) {
-  static const char* kNetworks[] = {"none", "paper", "mlp"};
-  drive->network = read_choice(m, instance, "network", kNetworks, 3, NET_NONE);
+  static const char* kNetworks[] = {"none", "paper", "mlp", "external"};
+  drive->network = read_choice(m, instance, "network", kNetworks, 4, NET_NONE);
   if (drive->network < 0) return -1;
+  if (drive->network == NET_EXTERNAL) {
+    static const char* keys[] = {"layers", "inputs", "scales", "outputs", "weights"};
+    for (int k = 0; k < 5; k++) {
+      const char* text = mj_getPluginConfig(m, instance, keys[k]);
+      if (text && text[0]) {
+        mju_warning("papilio.drive: config '%s' does not apply to network external (the host"
+                    " writes the commands into plugin_state)", keys[k]);
+        return -1;
+      }
+    }
+    drive->ninput = 0;
+    drive->noutput = NEXTERNAL;
+    for (int o = 0; o < NEXTERNAL; o++) drive->output[o] = NKIND + o;
+    drive->nlayer = 0;
+    drive->nweight = NEXTERNAL;
+  }
   if (drive->network == NET_NONE) {
     static const char* keys[] = {"layers", "inputs", "scales", "outputs", "weights"};
     for (int k = 0; k < 5; k++) {
@@ -497,7 +517,7 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
     return 0;
   }
   double sizes[MAX_LAYERS + 1];
-  int nsize;
+  int nsize = 0;
   if (drive->network == NET_PAPER) {
     nsize = 3;
     sizes[0] = 4; sizes[1] = 4; sizes[2] = 1;
@@ -519,7 +539,7 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
         return -1;
       }
     }
-  } else {
+  } else if (drive->network == NET_MLP) {
     nsize = parse_numbers(m, instance, "layers", sizes, MAX_LAYERS + 1);
     if (nsize < 0) return -1;
     if (nsize < 2) {
@@ -566,8 +586,12 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
       drive->scale[drive->input[i]] = scales[i];
     }
   }
-  drive->nlayer = nsize - 1;
-  drive->nweight = 0;
+  if (drive->network != NET_EXTERNAL) {
+    drive->nlayer = nsize - 1;
+    drive->nweight = 0;
+  } else {
+    nsize = 0;
+  }
   for (int l = 0; l < nsize; l++) {
     if (sizes[l] != floor(sizes[l]) || sizes[l] < 1 || sizes[l] > MAX_UNITS) {
       mju_warning("papilio.drive: config 'layers' must hold whole numbers from 1 to %d",
@@ -643,7 +667,6 @@ static int read_course(const mjModel* m, int instance, Drive* drive) {
       return -1;
     }
     drive->ntarget = n / 3;
-    memcpy(drive->target, buffer, n * sizeof(double));
   }
   int observes = 0;
   for (int i = 0; i < drive->ninput; i++) observes |= drive->input[i] >= IN_TARGET_FORWARD;
@@ -787,7 +810,15 @@ static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtN
   const mjtNum* qvel = d->qvel;
   // per side (left, right), as papilio.controllers.MLPController sets them
   double feathering[2] = {0.0, 0.0}, amplitude[2] = {1.0, 1.0}, offset[2] = {0.0, 0.0};
-  if (drive->network != NET_NONE) {
+  if (drive->network == NET_EXTERNAL) {  // the host's commands, in their ranges
+    for (int o = 0; o < NEXTERNAL; o++) {
+      double y = fmin(fmax(state[STATE_WEIGHTS + o], drive->low[o]), drive->high[o]);
+      int kind = output_kind(drive->output[o]), side = output_side(drive->output[o]);
+      double* target = kind == OUT_FEATHERING ? feathering : kind == OUT_OFFSET ? offset
+                                                                                 : amplitude;
+      target[side] = y;
+    }
+  } else if (drive->network != NET_NONE) {
     double com[3];
     body_com(drive, qpos, com);
     double value[NINPUT_KIND];
@@ -812,9 +843,8 @@ static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtN
       int next = (int)state[STATE_NEXT_TARGET];
       if (next > drive->ntarget - 1) next = drive->ntarget - 1;
       double to[3], seen[3], inverse[4];
-      for (int j = 0; j < 3; j++) {
-        to[j] = state[STATE_COM0 + j] + drive->target[3 * next + j] - com[j];
-      }
+      const mjtNum* point = state + STATE_WEIGHTS + drive->nweight + drive->ntarget + 3 * next;
+      for (int j = 0; j < 3; j++) to[j] = state[STATE_COM0 + j] + point[j] - com[j];
       mju_negQuat(inverse, qpos + drive->qpos_free + 3);
       mju_rotVecQuat(seen, to, inverse);
       double distance = sqrt(seen[0] * seen[0] + seen[1] * seen[1] + seen[2] * seen[2]);
@@ -994,9 +1024,8 @@ static void drive_advance(const mjModel* m, mjData* d, int instance) {
   int next = (int)state[STATE_NEXT_TARGET];
   if (next < drive->ntarget) {  // the course (papilio.course.Progress.walk)
     double gap[3];
-    for (int j = 0; j < 3; j++) {
-      gap[j] = com[j] - state[STATE_COM0 + j] - drive->target[3 * next + j];
-    }
+    const mjtNum* point = state + STATE_WEIGHTS + drive->nweight + drive->ntarget + 3 * next;
+    for (int j = 0; j < 3; j++) gap[j] = com[j] - state[STATE_COM0 + j] - point[j];
     double distance = sqrt(gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]);
     if (distance <= drive->target_radius) {
       state[STATE_WEIGHTS + drive->nweight + next] = step * drive->dt;
@@ -1015,9 +1044,10 @@ static void drive_advance(const mjModel* m, mjData* d, int instance) {
 // filled yet when MuJoCo asks); init checks the config in full.
 static int drive_nstate(const mjModel* m, int instance) {
   const char* network = mj_getPluginConfig(m, instance, "network");
-  int ntarget = count_targets(m, instance);
-  if (!network || !network[0] || strcmp(network, "none") == 0) return STATE_WEIGHTS + ntarget;
-  if (strcmp(network, "paper") == 0) return STATE_WEIGHTS + 25 + ntarget;
+  int course = 4 * count_targets(m, instance);  // pass times and points
+  if (!network || !network[0] || strcmp(network, "none") == 0) return STATE_WEIGHTS + course;
+  if (strcmp(network, "paper") == 0) return STATE_WEIGHTS + 25 + course;
+  if (strcmp(network, "external") == 0) return STATE_WEIGHTS + NEXTERNAL + course;
   double sizes[MAX_LAYERS + 1];
   int n = parse_numbers(m, instance, "layers", sizes, MAX_LAYERS + 1), nweight = 0;
   for (int l = 1; l < n; l++) {
@@ -1026,7 +1056,7 @@ static int drive_nstate(const mjModel* m, int instance) {
       nweight += (int)sizes[l - 1] * (int)sizes[l] + (int)sizes[l];
     }
   }
-  return STATE_WEIGHTS + nweight + ntarget;
+  return STATE_WEIGHTS + nweight + course;
 }
 
 static int drive_init(const mjModel* m, mjData* d, int instance) {
@@ -1044,11 +1074,19 @@ static void drive_destroy(mjData* d, int instance) {
 // Not started, and the config's weights (zeros without them) in the state.
 static void drive_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_data,
                         int instance) {
-  int n = m->plugin_statenum[instance];
-  int nweight = n - STATE_WEIGHTS - count_targets(m, instance);
+  int n = m->plugin_statenum[instance], ntarget = count_targets(m, instance);
+  int nweight = n - STATE_WEIGHTS - 4 * ntarget;
   for (int i = 0; i < n; i++) plugin_state[i] = 0;
   if (nweight > 0 && mj_getPluginConfig(m, instance, "weights")) {
     parse_numbers(m, instance, "weights", plugin_state + STATE_WEIGHTS, nweight);
+  }
+  if (ntarget) {
+    parse_numbers(m, instance, "targets", plugin_state + STATE_WEIGHTS + nweight + ntarget,
+                  3 * ntarget);
+  }
+  const char* network = mj_getPluginConfig(m, instance, "network");
+  if (network && strcmp(network, "external") == 0 && nweight == NEXTERNAL) {
+    plugin_state[STATE_WEIGHTS + 4] = plugin_state[STATE_WEIGHTS + 5] = 1.0;  // amplitude 1
   }
 }
 

@@ -29,3 +29,17 @@ def test_readme_swallowtail_table_covers_every_key_of_the_preset():
     for key in presets.sources("swallowtail"):  # rows name `section.key`, or `key` after one
         field = key.split(".")[1]
         assert f"`{key}`" in table or f", `{field}`" in table, key
+
+
+def test_readme_gymnasium_examples_run():
+    """The README's two python blocks of the Gymnasium section, the training one
+    shortened to 2 generations of 4 candidates over 50 steps."""
+    text = README.read_text()
+    section = text[text.index("## Gymnasium environments"):text.index("## Video and glTF")]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert len(blocks) == 2
+    exec(compile(blocks[0], "README first env example", "exec"), {})
+    short = blocks[1].replace("POPULATION, GENERATIONS, STEPS = 16, 40, 3000",
+                              "POPULATION, GENERATIONS, STEPS = 4, 2, 50")
+    assert short != blocks[1]
+    exec(compile(short, "README pycma example", "exec"), {})

@@ -194,3 +194,58 @@ def test_weights_trained_for_another_task_are_refused(tmp_path, capsys):
 def test_target_inputs_need_a_course():
     with pytest.raises(config.ConfigError, match="controller input 'target_left' needs a course"):
         config.from_dict({"controller": {"kind": "mlp", "inputs": ["pitch", "target_left"]}})
+
+
+def test_each_flight_may_fly_its_own_course_on_both_paths():
+    rc = _waypoints(duration_s=0.8)
+    butterfly, curve = experiments.build(rc)
+    flights = experiments.flights_of(rc, butterfly, curve)
+    points = course.draws(seed=4, count=3, points=len(COURSE))
+    weights = np.random.default_rng(8).normal(0, 0.3, (3, rc.controller.nweight))
+    network = controllers.make(rc.controller, weights, butterfly.butterfly.feather_range_rad)
+    python = flights.run(3, network, sink=simulation.DISCARD, course_points=points)
+    compiled = drive.CompiledFlights(flights, rc.controller, "waypoints", nthread=1).run(
+        weights, course_points=points)
+    np.testing.assert_array_equal(compiled.course_points_m, points)
+    np.testing.assert_allclose(compiled.course_reached_s, python.course_reached_s, atol=1e-12)
+    assert compiled.steps.tolist() == python.steps.tolist()
+    score = experiments.fitness_of(rc)
+    np.testing.assert_allclose(score.flight_fitness(compiled), score.flight_fitness(python),
+                               atol=1e-9)
+    # the legs of each flight's own course set its closeness term
+    one = dataclasses.replace(python, course_points_m=None)
+    assert not np.allclose(score.flight_fitness(one), score.flight_fitness(python))
+
+
+def test_training_courses_score_a_candidate_by_its_mean_over_them():
+    rc = _waypoints(duration_s=0.5)
+    rc = dataclasses.replace(rc, task=dataclasses.replace(rc.task, training_courses=3,
+                                                          course_seed=2),
+                             optimize=dataclasses.replace(rc.optimize, compiled=True))
+    points = rc.task.training_points()
+    np.testing.assert_array_equal(points, course.draws(2, 3, len(COURSE)))
+    weights = np.random.default_rng(9).normal(0, 0.3, (2, rc.controller.nweight))
+    from papilio import evaluation
+    scored = evaluation.evaluate_chunk(config.dumps(rc), weights, "waypoints", 1)
+    expected = []
+    for row in weights:
+        each = []
+        for flown in points:
+            single = dataclasses.replace(rc, task=dataclasses.replace(
+                rc.task, training_courses=0, targets_m=tuple(map(tuple, flown))))
+            each.append(evaluation.evaluate_chunk(config.dumps(single), row[None], "waypoints",
+                                                  1).fitness[0])
+        expected.append(np.mean(each))
+    np.testing.assert_allclose(scored.fitness, expected, atol=1e-12)
+
+
+def test_random_courses_keep_their_legs_turns_and_climbs():
+    drawn = course.draws(seed=0, count=200, points=4)
+    steps = np.diff(np.concatenate([np.zeros((200, 1, 3)), drawn], axis=1), axis=1)
+    flat = np.linalg.norm(steps[..., :2], axis=2)
+    assert flat.min() >= course.LEG_M[0] and flat.max() <= course.LEG_M[1]
+    assert np.abs(steps[..., 2]).max() <= course.CLIMB_M
+    heading = np.unwrap(np.arctan2(steps[..., 1], steps[..., 0]), axis=1)
+    turns = np.degrees(np.abs(np.diff(heading, axis=1)))
+    assert turns.max() <= course.TURN_DEG + 1e-9 and turns.max() > 80
+    np.testing.assert_array_equal(course.draws(seed=0, count=200, points=4), drawn)

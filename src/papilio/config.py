@@ -246,6 +246,8 @@ _SECTIONS: dict[str, dict[str, _Converter]] = {
         "name": _plain("name", _string),
         "targets_m": _plain("targets_m", _points, lambda v: [list(p) for p in v]),
         "radius_m": _plain("radius_m", _number),
+        "training_courses": _plain("training_courses", _integer),
+        "course_seed": _plain("course_seed", _integer),
     },
 }
 

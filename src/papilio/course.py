@@ -95,20 +95,56 @@ def load(path: str | pathlib.Path) -> tuple[tuple[float, float, float], ...]:
     return tuple(points)
 
 
+LEG_M = (0.4, 0.6)
+"""Range of a random course's leg lengths, m. Assumption: a few body lengths more
+than the 0.1 m radius, so a leg takes a few wingbeats."""
+TURN_DEG = 90.0
+"""A random course turns by up to this much, left or right, at each point, deg:
+the 90 deg turn of a course target."""
+CLIMB_M = 0.05
+"""A random course's points rise or fall by up to this much from one to the next, m."""
+
+
+def draw(rng: np.random.Generator, points: int = 4) -> np.ndarray:
+    """(points, 3) a random course from the start, m: legs of LEG_M, each turning
+    by up to TURN_DEG from the one before (the first straight ahead, x), rising
+    or falling by up to CLIMB_M."""
+    heading, position, out = 0.0, np.zeros(3), []
+    for i in range(points):
+        if i:
+            heading += math.radians(rng.uniform(-TURN_DEG, TURN_DEG))
+        leg = rng.uniform(*LEG_M)
+        position = position + [leg * math.cos(heading), leg * math.sin(heading),
+                               rng.uniform(-CLIMB_M, CLIMB_M)]
+        out.append(position)
+    return np.array(out)
+
+
+def draws(seed: int, count: int, points: int = 4) -> np.ndarray:
+    """(count, points, 3) count random courses drawn from seed, m."""
+    rng = np.random.default_rng(seed)
+    return np.stack([draw(rng, points) for _ in range(count)])
+
+
 class Progress:
     """Where n flights are on a course: the next point, when each was passed,
-    and the closest approach to the next one."""
+    and the closest approach to the next one.
 
-    def __init__(self, n: int, course: Course):
+    points: (n, K, 3) a course of K points for each flight (m), instead of
+    course's own (its radius serves all).
+    """
+
+    def __init__(self, n: int, course: Course, points: np.ndarray | None = None):
         self.course = course
-        self.points = course.points
+        self.points = (np.broadcast_to(course.points, (n, *course.points.shape))
+                       if points is None else np.asarray(points, dtype=float))
         self.next = np.zeros(n, dtype=np.int64)
-        self.reached_s = np.full((n, len(self.points)), np.nan)
+        self.reached_s = np.full((n, self.points.shape[1]), np.nan)
         self.closest_m = np.full(n, np.inf)
 
     def target(self, flights: np.ndarray) -> np.ndarray:
         """(m, 3) each flight's next point (the last one once all are passed), m."""
-        return self.points[np.minimum(self.next[flights], len(self.points) - 1)]
+        return self.points[flights, np.minimum(self.next[flights], self.points.shape[1] - 1)]
 
     def walk(self, flights: np.ndarray, com_m: np.ndarray, first_step: int, dt_s: float,
              limit: np.ndarray | None = None, commit: bool = True) -> np.ndarray:
@@ -122,7 +158,7 @@ class Progress:
           With commit False the progress is not kept (a look ahead).
         """
         m, k = com_m.shape[:2]
-        count = len(self.points)
+        count = self.points.shape[1]
         limit = np.full(m, k) if limit is None else np.asarray(limit)
         nxt = self.next[flights].copy()
         closest = self.closest_m[flights].copy()
@@ -134,7 +170,7 @@ class Progress:
             live = nxt < count
             if not live.any():
                 break
-            target = self.points[np.minimum(nxt, count - 1)]
+            target = self.points[flights, np.minimum(nxt, count - 1)]
             distance = np.linalg.norm(com_m - target[:, None, :], axis=-1)
             valid = live[:, None] & (steps >= start[:, None]) & (steps < limit[:, None])
             hit = valid & (distance <= self.course.radius_m)

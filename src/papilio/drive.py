@@ -49,7 +49,7 @@ NEXT_TARGET, CLOSEST = 25, 26
 """A course's next point, and the closest approach to it, m."""
 WEIGHTS = 27
 """Where the network's weights start in the instance's plugin_state (a course's
-pass times follow them)."""
+pass times, then its points, follow them)."""
 STATUS_REASONS = {0: (simulation.TIME, ""), 1: (simulation.ALTITUDE, ""),
                   2: (simulation.NUMERICAL, "non-finite state"),
                   3: (simulation.NUMERICAL, "body speed above {speed} m/s"),
@@ -270,14 +270,17 @@ class CompiledFlights:
         self.nweight = controller.nweight if controller is not None else 0
         self.ntarget = len(flights.course.targets_m) if flights.course is not None else 0
         # the plugin's own count of weights
-        held = self._state.stop - self._state.start - WEIGHTS - self.ntarget
+        held = self._state.stop - self._state.start - WEIGHTS - 4 * self.ntarget
         if held != self.nweight:
             raise DriveError(f"the model's papilio.drive holds {held} weights; the network"
                              f" needs {self.nweight}")
 
     def run(self, weights: np.ndarray | None = None, n: int | None = None,
-            progress=None) -> simulation.FlightRecord:
-        """Fly one flight per row of weights (n flights without a network).
+            progress=None, course_points: np.ndarray | None = None
+            ) -> simulation.FlightRecord:
+        """Fly one flight per row of weights (n flights without a network);
+        course_points: (n, K, 3) a course for each flight, m, instead of the
+        config's (it needs one, of K points).
 
         Returns:
           a FlightRecord without samples: final_com_m, final_pitch_rad, steps,
@@ -298,6 +301,15 @@ class CompiledFlights:
         if self.nweight:
             start = self._state.start + WEIGHTS
             plugin_state[:, start:start + self.nweight] = weights
+        points_at = self._state.start + WEIGHTS + self.nweight + self.ntarget
+        if course_points is not None:
+            course_points = np.asarray(course_points, dtype=float)
+            if course_points.shape != (n, self.ntarget, 3):
+                raise DriveError(f"course_points must be ({n}, {self.ntarget}, 3), the"
+                                 f" flights' courses, got {course_points.shape}")
+            plugin_state[:, points_at:points_at + 3 * self.ntarget] = course_points.reshape(n, -1)
+        points = (plugin_state[:, points_at:points_at + 3 * self.ntarget]
+                  .reshape(n, self.ntarget, 3).copy() if self.ntarget else None)
         sim.forward()
         warnings = sim.warning[:, :, 1]
         terminated, failure = [simulation.TIME] * n, [""] * n
@@ -329,7 +341,8 @@ class CompiledFlights:
             if end.status[flight]:
                 terminated[flight], failure[flight] = reason(end.status[flight],
                                                              p.divergence_speed_m_s)
-        return _record(end, terminated, failure, p.dt_s, model_.nq)
+        record = _record(end, terminated, failure, p.dt_s, model_.nq)
+        return dataclasses.replace(record, course_points_m=points)
 
 
 def _record(end: DriveState, terminated: list[str], failure: list[str], dt_s: float,

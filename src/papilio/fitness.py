@@ -239,8 +239,13 @@ class Waypoints:
         """(n,) H of each flight; -inf on failure."""
         terms = self.factors(record)
         passed, count = terms["passed"], len(self.course.targets_m)
-        legs = self.course.legs_m()
-        leg = legs[np.minimum(passed, count - 1)]
+        if record.course_points_m is not None:  # each flight's own course
+            steps = np.diff(np.concatenate([np.zeros((len(passed), 1, 3)),
+                                            record.course_points_m], axis=1), axis=1)
+            legs = np.linalg.norm(steps, axis=2)
+        else:
+            legs = np.broadcast_to(self.course.legs_m(), (len(passed), count))
+        leg = legs[np.arange(len(passed)), np.minimum(passed, count - 1)]
         with np.errstate(invalid="ignore"):
             closer = np.clip(1.0 - terms["closest_m"] / leg, 0.0, 1.0)
         last = terms["reached_s"][:, -1]

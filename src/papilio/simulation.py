@@ -228,6 +228,8 @@ class FlightRecord:
     course_closest_m: np.ndarray | None = None
     """(n,) each flight's closest approach to the first point it did not pass, m
     (inf once it passed them all); None without a course."""
+    course_points_m: np.ndarray | None = None
+    """(n, K, 3) the points each flight flew, m; None without a course."""
 
     @property
     def sim_time_s(self) -> np.ndarray:
@@ -433,7 +435,7 @@ class Flights:
     def run(self, n: int, controller: controllers.Controller | None = None,
             progress: Callable[[int, int], None] | None = None,
             score: StepScore | None = None, sink: SampleSink | None = None,
-            power: bool = False) -> FlightRecord:
+            power: bool = False, course_points: np.ndarray | None = None) -> FlightRecord:
         """Run n flights from the same start; returns their record.
 
         Args:
@@ -448,6 +450,8 @@ class Flights:
             holds none. None keeps them all in the record, if memory allows.
           power: also record the servos' forces and sum their work over each
             flight (record.positive_work_j, net_work_j; servo_power).
+          course_points: (n, K, 3) a course for each flight, m, instead of the
+            Flights' course's points (which it needs, for its radius).
 
         Raises:
           SimulationError: the samples kept in memory would not fit in it, or a
@@ -474,7 +478,10 @@ class Flights:
         window = p.nsample if sink is None else min(
             p.nsample, chunk // self.record_steps + 2 + _WINDOW_SAMPLES)
         raw = _Raw(n, window, model.nq, model.nv, power)
-        progress_ = course_.Progress(n, self.course) if self.course is not None else None
+        if course_points is not None and self.course is None:
+            raise SimulationError("course_points need Flights with a course (its radius)")
+        progress_ = (course_.Progress(n, self.course, course_points)
+                     if self.course is not None else None)
         raw.course = progress_
         raw.store(np.arange(n), 0, self._qpos0, self._qvel0,
                   sim.bind("qfrc_passive")[:, 0:3], 0.0, _UNMODULATED)
@@ -720,7 +727,8 @@ class Flights:
                 positive_work_j=None if raw.work is None else raw.work[:, 0],
                 net_work_j=None if raw.work is None else raw.work[:, 1],
                 course_reached_s=None if raw.course is None else raw.course.reached_s,
-                course_closest_m=None if raw.course is None else raw.course.closest_m)
+                course_closest_m=None if raw.course is None else raw.course.closest_m,
+                course_points_m=None if raw.course is None else raw.course.points)
 
 
 def _check_memory(needed: int, n: int, params: FlightParams) -> None:

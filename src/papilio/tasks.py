@@ -23,6 +23,8 @@ from __future__ import annotations
 import dataclasses
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from papilio import controllers, course, wind
 
 if TYPE_CHECKING:
@@ -88,6 +90,12 @@ class TaskParams:
     world frame, m (``--targets FILE`` reads them from a CSV)."""
     radius_m: float = 0.1
     """waypoints: how close to pass a point, m. Source: the target of 0.1 m."""
+    training_courses: int = 0
+    """waypoints: an optimisation scores each candidate by its mean H over this
+    many random courses (papilio.course.draws, of as many points as targets_m)
+    instead of targets_m alone; 0: targets_m. A flight or a replay flies targets_m."""
+    course_seed: int = 0
+    """The seed of those random courses."""
 
     def validate(self) -> None:
         if self.name not in NAMES:
@@ -97,8 +105,13 @@ class TaskParams:
                 self.course.validate()
             except course.CourseError as error:
                 raise TaskError(f"the waypoints task: {error}") from None
-        elif self.targets_m:
-            raise TaskError(f"task.targets_m belongs to the waypoints task, not {self.name!r}")
+        elif self.targets_m or self.training_courses:
+            raise TaskError("task.targets_m and task.training_courses belong to the waypoints"
+                            f" task, not {self.name!r}")
+        for key in ("training_courses", "course_seed"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise TaskError(f"task.{key} must be an integer >= 0, got {value!r}")
 
     @property
     def course(self) -> course.Course:
@@ -109,6 +122,13 @@ class TaskParams:
     @property
     def flies_course(self) -> bool:
         return self.name != "none" and TASKS[self.name].course
+
+    def training_points(self) -> np.ndarray | None:
+        """(training_courses, K, 3) the random courses an optimisation scores
+        candidates on, m; None to score them on targets_m."""
+        if not (self.flies_course and self.training_courses):
+            return None
+        return course.draws(self.course_seed, self.training_courses, len(self.targets_m))
 
 
 def check(run_config: "config.RunConfig") -> None:

@@ -1,0 +1,98 @@
+"""papilio.env: the gymnasium environments."""
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from papilio import course, drive, env, experiments
+
+COURSE = [[0.3, 0.0, 0.0], [0.6, 0.1, 0.0], [0.8, 0.3, 0.0]]
+
+
+@pytest.mark.parametrize("env_id", sorted(env.ENVS))
+def test_the_registered_environments_pass_gymnasiums_checker(env_id):
+    made = gymnasium.make(env_id, duration_s=0.05)
+    check_env(made.unwrapped, skip_render_check=True)
+    observation, _ = made.reset(seed=3)
+    assert observation.shape == made.observation_space.shape
+    assert made.action_space.shape == (6,)
+
+
+def test_rgb_array_renders_the_butterfly():
+    made = gymnasium.make("papilio/Cruise-v0", render_mode="rgb_array", width=160, height=120)
+    made.reset(seed=0)
+    frame = made.render()
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+    assert frame.std() > 5  # not a blank image
+    made.close()
+
+
+def test_a_zero_action_flies_the_compiled_paths_flapping_only_flight():
+    """Action 0 is the unmodulated curve: the env's episode is the compiled
+    drive's flapping-only flight over the same course, to the step."""
+    vector = env.ButterflyVectorEnv(2, "waypoints", duration_s=1.0, targets_m=COURSE, nthread=1)
+    vector.reset(seed=0)
+    steps, ended = 0, np.zeros(2, dtype=bool)
+    rewards = np.zeros(2)
+    while not ended.all():
+        _, reward, terminated, truncated, _ = vector.step(np.zeros((2, 6)))
+        rewards += reward * ~ended
+        steps += 1
+        ended |= terminated | truncated
+    state = vector._plugin[0, vector._state]
+    rc = vector.run_config
+    butterfly, curve = experiments.build(rc)
+    flights = experiments.flights_of(rc, butterfly, curve)
+    compiled = drive.CompiledFlights(flights, fitness_name="waypoints", nthread=1).run(n=1)
+    assert int(state[drive.STEPS]) == compiled.steps[0]
+    reached = state[drive.WEIGHTS + len(env.ACTIONS):][:3]
+    np.testing.assert_array_equal(reached, compiled.course_reached_s[0])
+    # the rewards telescope: the progress at the end, less the start's, plus the bonus
+    assert rewards[0] == pytest.approx(rewards[1])
+    assert rewards[0] > 0
+
+
+def test_each_env_draws_its_own_course_and_the_seed_repeats_them():
+    vector = env.ButterflyVectorEnv(3, "waypoints", duration_s=0.1, nthread=1)
+    vector.reset(seed=7)
+    first = vector._points().copy()
+    assert not np.allclose(first[0], first[1])
+    vector.reset(seed=7)
+    np.testing.assert_array_equal(vector._points(), first)
+    legs = np.linalg.norm(np.diff(np.concatenate([np.zeros((3, 1, 3)), first], axis=1), axis=1),
+                          axis=2)
+    assert legs.min() >= course.LEG_M[0] and legs.max() <= (
+        np.hypot(course.LEG_M[1], course.CLIMB_M) + 1e-12)
+
+
+def test_the_vector_env_resets_an_ended_butterfly_on_the_next_step():
+    vector = env.ButterflyVectorEnv(2, "cruise", duration_s=0.004, nthread=1)
+    vector.reset(seed=0)
+    for _ in range(4):
+        observation, reward, terminated, truncated, _ = vector.step(np.zeros((2, 6)))
+    assert truncated.all() and not terminated.any()  # 4 steps of 1 ms: the flight time
+    observation, reward, terminated, truncated, _ = vector.step(np.ones((2, 6)))
+    assert (reward == 0).all() and not (terminated | truncated).any()  # the reset step
+    assert vector._time.ravel().max() == 0.0
+    np.testing.assert_allclose(observation, vector._observe())
+
+
+def test_actions_map_onto_the_command_ranges():
+    vector = env.ButterflyVectorEnv(1, "cruise", duration_s=0.01, nthread=1)
+    low, nominal, high = vector._low, vector._nominal, vector._high
+    np.testing.assert_allclose(vector._commands(-np.ones(6)), low)
+    np.testing.assert_allclose(vector._commands(np.zeros(6)), nominal)
+    np.testing.assert_allclose(vector._commands(np.ones(6)), high)
+    np.testing.assert_allclose(vector._commands(5 * np.ones(6)), high)  # clipped
+
+
+def test_bad_arguments_are_refused():
+    with pytest.raises(env.EnvError, match="unknown task 'hover'"):
+        env.ButterflyVectorEnv(1, "hover")
+    with pytest.raises(env.EnvError, match="num_envs must be an integer >= 1"):
+        env.ButterflyVectorEnv(0, "cruise")
+    with pytest.raises(env.EnvError, match="targets_m is a course"):
+        env.ButterflyVectorEnv(1, "cruise", targets_m=COURSE)
+    with pytest.raises(env.EnvError, match="render_mode must be None or 'rgb_array'"):
+        env.ButterflyEnv("cruise", render_mode="human")

@@ -314,3 +314,65 @@ def test_reach_holds_the_butterfly_in_any_pose():
                 farthest = max(farthest, np.linalg.norm(
                     world - data.xipos[butterfly.body_id], axis=1).max())
     assert 0.9 * reach < farthest <= reach
+
+
+@pytest.fixture(scope="module")
+def course_run(tmp_path_factory):
+    """The swallowtail flapping 0.4 s along a course of two points: it passes the
+    first, 0.3 m ahead, and not the second, 0.3 m to the side."""
+    folder = tmp_path_factory.mktemp("course")
+    targets = folder / "course.csv"
+    targets.write_text("x,y,z\n0.3,0,0\n0.3,0.3,0\n")
+    out = folder / "run"
+    assert cli.main(["fly", "--preset", "swallowtail", "--task", "waypoints", "--targets",
+                     str(targets), "--out", str(out), "--duration", "0.4", "--quiet"]) == 0
+    return out
+
+
+def _coloured(frame, hue):
+    """Pixels of the target spheres: orange (not passed) or green (passed), which the
+    sky, ground, trail and butterfly are not."""
+    rgb = frame[..., :3].astype(int)
+    red, green, blue = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    if hue == "orange":
+        return int(((red > green + 25) & (green > blue + 25) & (red > 150)).sum())
+    return int(((green > red + 25) & (green > blue + 25)).sum())
+
+
+def test_a_course_is_drawn_in_the_video_and_turns_green_when_passed(course_run, tmp_path):
+    from papilio import replay
+    flight = replay.load(course_run)
+    summary = json.loads((course_run / "summary.json").read_text())
+    assert summary["course"]["passed"] == 1
+    np.testing.assert_allclose(flight.targets_m - flight.com_track(np.zeros(1))[0],
+                               [[0.3, 0, 0], [0.3, 0.3, 0]], atol=1e-12)
+    out = tmp_path / "course.mp4"
+    assert cli.main(["render", str(course_run), "--out", str(out), "--quiet", "--width", "320",
+                     "--height", "240", "--camera", "wide", "--no-trail"]) == 0
+    frames = [frame for frame in imageio.get_reader(str(out))]
+    passed = summary["course"]["reached_s"][0]
+    assert 0 < passed < 0.4
+    first, last = frames[0], frames[-1]
+    assert _coloured(first, "orange") > 200 and _coloured(first, "green") < 50
+    assert _coloured(last, "green") > 200  # the first point, passed
+    assert _coloured(last, "orange") > 200  # the second, not
+
+
+def test_the_viewer_draws_each_courses_points(course_run, run_dir, tmp_path):
+    from papilio import viewer
+    files = viewer.site([course_run, run_dir])
+    runs = json.loads(files["/api/runs"])
+    assert len(runs[0]["targets"]) == 2 and "targets" not in runs[1]
+    assert runs[0]["reached_s"][1] is None and runs[0]["target_radius_m"] == 0.1
+    server, _ = viewer.serve_in_thread([course_run, run_dir], port=0)
+    try:
+        result = subprocess.run(["node", str(TOOLS / "check_viewer.mjs"),
+                                 viewer.address(server), str(tmp_path / "shot.png")],
+                                capture_output=True, text=True, timeout=180)
+        assert result.returncode == 0, result.stderr
+        report = json.loads(result.stdout.strip().splitlines()[-1])
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert report["errors"] == [] and report["viewerErrors"] == []
+    assert report["targets"] == 2

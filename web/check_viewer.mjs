@@ -41,8 +41,9 @@ try {
   await page.screenshot({ path: screenshot });
   const canvas = await page.locator("#scene").boundingBox();  // CSS pixels of the scene
   const foreign = requests.filter((r) => !r.startsWith(url));
+  const targets = await page.evaluate(() => window.papilioViewer.targets);
   console.log(JSON.stringify({ errors, first, second, paused, stillPaused, duration, plots,
-                               canvas, foreign, viewerErrors: await page.evaluate(
+                               canvas, foreign, targets, viewerErrors: await page.evaluate(
                                  () => window.papilioViewer.errors) }));
 } finally {
   await browser.close();

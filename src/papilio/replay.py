@@ -9,6 +9,7 @@ sample by MuJoCo's kinematics.
 from __future__ import annotations
 
 import dataclasses
+import json
 import pathlib
 import zipfile
 
@@ -32,6 +33,13 @@ class Flight:
     """(S,) sample times, s, up to the flight's last sample."""
     qpos: np.ndarray
     """(S, nq) state vectors at those times."""
+    targets_m: np.ndarray | None = None
+    """(K, 3) world positions of the course's points (the run's task.targets_m
+    from the start's centre of mass), m; None without a course."""
+    target_radius_m: float = 0.0
+    """How close the flight had to come to pass a point, m."""
+    reached_s: np.ndarray | None = None
+    """(K,) when the flight passed each point, s (NaN: not; summary.json's course)."""
 
     @staticmethod
     def offset(index: int, spacing_m: float) -> np.ndarray:
@@ -110,4 +118,16 @@ def load(run_dir: str | pathlib.Path) -> Flight:
     if len(valid) < 2:
         raise ReplayError(f"{trajectory_path} has fewer than two valid samples")
     last = valid[-1] + 1
-    return Flight(run_dir=run_dir, butterfly=butterfly, time_s=time_s[:last], qpos=qpos[:last])
+    flight = Flight(run_dir=run_dir, butterfly=butterfly, time_s=time_s[:last], qpos=qpos[:last])
+    if not run_config.task.flies_course:
+        return flight
+    start = flight.com_track(np.zeros(1))[0]
+    reached = None
+    try:
+        summary = json.loads((run_dir / experiments.SUMMARY).read_text())
+        figures = summary.get("course") or summary.get("best_course") or {}  # fly, optimize
+        reached = np.array([np.nan if t is None else t for t in figures["reached_s"]])
+    except (OSError, ValueError, KeyError, TypeError):
+        pass  # no pass times: the points are drawn as not passed
+    return dataclasses.replace(flight, targets_m=start + run_config.task.course.points,
+                               target_radius_m=run_config.task.radius_m, reached_s=reached)

@@ -7,8 +7,9 @@ does not lag; "wide" holds every whole track in one fixed view when the
 wingspan still spans at least 5 % of the width there (at most 12 %), and
 otherwise follows at 5 %. Either camera stands far enough back that every
 butterfly is inside the frame in every frame. The body's centre-of-mass track
-is drawn as a trail, and several flights can share the scene, each shifted to
-the side. Rendering needs an offscreen OpenGL: EGL (the default on a headless
+is drawn as a trail, the points of a flight's course as translucent spheres of
+the pass radius (orange until the flight passes one, then green), and several
+flights can share the scene, each shifted to the side. Rendering needs an offscreen OpenGL: EGL (the default on a headless
 Linux, see papilio/__init__).
 """
 
@@ -106,6 +107,10 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
                     mujoco.mjv_addGeoms(flight.butterfly.model, data, option,
                                         mujoco.MjvPerturb(), mujoco.mjtCatBit.mjCAT_DYNAMIC,
                                         renderer.scene)
+                for i, flight in enumerate(flights):  # each flight's course
+                    if flight.targets_m is not None:
+                        _draw_targets(renderer.scene, flight, flight.offset(i, spacing_m),
+                                      time_s)
                 if trail:
                     for flight, track in zip(flights, tracks):
                         _draw_trail(renderer.scene, track, time_s, flight)
@@ -142,6 +147,25 @@ def _aim(shot: framing.Camera, flights: list[replay.Flight], tracks: list[np.nda
     every = framing.distance_to_fit(centres - follow[:, None], reach, shot.view, fovy_deg,
                                     aspect)  # every butterfly in every frame
     return follow, max(far, every)
+
+
+_TARGET_RGBA = np.array([0.95, 0.55, 0.1, 0.35], dtype=np.float32)
+_PASSED_RGBA = np.array([0.2, 0.75, 0.3, 0.35], dtype=np.float32)
+
+
+def _draw_targets(scene: mujoco.MjvScene, flight: replay.Flight, shift: np.ndarray,
+                  time_s: float) -> None:
+    """A translucent sphere of the pass radius at each point of the flight's
+    course: orange until the flight passes it, then green."""
+    for k, point in enumerate(flight.targets_m):
+        if scene.ngeom >= scene.maxgeom:
+            return
+        passed = flight.reached_s is not None and flight.reached_s[k] <= time_s
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE,
+                            np.full(3, flight.target_radius_m), point + shift,
+                            np.eye(3).ravel(), _PASSED_RGBA if passed else _TARGET_RGBA)
+        scene.ngeom += 1
 
 
 _TRAIL_SEGMENTS = 400

@@ -48,8 +48,15 @@ def site(run_dirs: list[pathlib.Path], spacing_m: float = 0.3) -> dict[str, byte
                 url = f"/runs/{index}/{name}"
                 files[url] = path.read_bytes()
                 plots.append(url.lstrip("/"))
-        runs.append({"name": pathlib.Path(run_dir).resolve().name, "summary": summary,
-                     "plots": plots, "track": _track(flight, flight.offset(index, spacing_m))})
+        entry = {"name": pathlib.Path(run_dir).resolve().name, "summary": summary,
+                 "plots": plots, "track": _track(flight, flight.offset(index, spacing_m))}
+        if flight.targets_m is not None:  # the course: points (y-up, m), radius, pass times
+            points = flight.targets_m + flight.offset(index, spacing_m)
+            entry["targets"] = np.round(gltf.y_up(points), 5).tolist()
+            entry["target_radius_m"] = flight.target_radius_m
+            entry["reached_s"] = (None if flight.reached_s is None else
+                                  [None if np.isnan(t) else float(t) for t in flight.reached_s])
+        runs.append(entry)
     files["/api/runs"] = json.dumps(runs).encode()
     files["/api/camera"] = json.dumps(_camera(flights[0])).encode()
     for path in PAGE_DIR.iterdir():

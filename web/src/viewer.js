@@ -59,6 +59,33 @@ function addTracks(runs) {
   }
 }
 
+// Each course's points: translucent spheres of the pass radius, orange until the
+// flight passes a point, then green (as papilio render draws them).
+const targets = [];  // { mesh, reached_s }
+state.targets = 0;
+function addTargets(runs) {
+  for (const run of runs) {
+    if (!run.targets) continue;
+    run.targets.forEach(([x, y, z], k) => {
+      const mesh = new THREE.Mesh(
+        new THREE.SphereGeometry(run.target_radius_m, 24, 16),
+        new THREE.MeshStandardMaterial({ color: 0xf28c1a, transparent: true, opacity: 0.35,
+                                         depthWrite: false }));
+      mesh.position.set(x, y, z);
+      scene.add(mesh);
+      targets.push({ mesh, reached_s: run.reached_s ? run.reached_s[k] : null });
+    });
+  }
+  state.targets = targets.length;
+}
+
+function colourTargets(time) {
+  for (const target of targets) {
+    const passed = target.reached_s !== null && target.reached_s <= time;
+    target.mesh.material.color.setHex(passed ? 0x33bf4d : 0xf28c1a);
+  }
+}
+
 function showRuns(runs) {
   const panel = document.getElementById("runs");
   for (const run of runs) {
@@ -91,6 +118,7 @@ async function start() {
   framing = await (await fetch("api/camera")).json();
   showRuns(runs);
   addTracks(runs);
+  addTargets(runs);
   const gltf = await new GLTFLoader().loadAsync("flight.glb");
   scene.add(gltf.scene);
   mixer = new THREE.AnimationMixer(gltf.scene);
@@ -141,6 +169,7 @@ function frame() {
     slider.value = String(Math.round((state.time / state.duration) * 1000));
   }
   clockLabel.textContent = `${state.time.toFixed(2)} / ${state.duration.toFixed(2)} s`;
+  colourTargets(state.time);
   if (framing && followBox.checked) {  // carry the camera along, keeping the user's view
     const target = lookAt(state.time, new THREE.Vector3());
     const step = target.clone().sub(lastTarget);

@@ -483,19 +483,29 @@ static double feedforward(const Drive* drive, double angle, double rate, double 
   return angle + (2 * drive->zeta / wn) * rate + acc / (wn * wn);
 }
 
+// -1 (with a warning: config 'key' why) if any of the n keys is given, else 0.
+static int refuse_keys(const mjModel* m, int instance, const char* const* keys, int n,
+                       const char* why) {
+  for (int k = 0; k < n; k++) {
+    const char* text = mj_getPluginConfig(m, instance, keys[k]);
+    if (text && text[0]) {
+      mju_warning("papilio.drive: config '%s' %s", keys[k], why);
+      return -1;
+    }
+  }
+  return 0;
+}
+
 static int read_network(const mjModel* m, int instance, Drive* drive) {
   static const char* kNetworks[] = {"none", "paper", "mlp", "external"};
   drive->network = read_choice(m, instance, "network", kNetworks, 4, NET_NONE);
   if (drive->network < 0) return -1;
+  static const char* kNetworkKeys[] = {"layers", "inputs", "scales", "outputs", "weights"};
   if (drive->network == NET_EXTERNAL) {
-    static const char* keys[] = {"layers", "inputs", "scales", "outputs", "weights"};
-    for (int k = 0; k < 5; k++) {
-      const char* text = mj_getPluginConfig(m, instance, keys[k]);
-      if (text && text[0]) {
-        mju_warning("papilio.drive: config '%s' does not apply to network external (the host"
-                    " writes the commands into plugin_state)", keys[k]);
-        return -1;
-      }
+    if (refuse_keys(m, instance, kNetworkKeys, 5,
+                    "does not apply to network external (the host writes the commands into"
+                    " plugin_state)")) {
+      return -1;
     }
     drive->ninput = 0;
     drive->noutput = NEXTERNAL;
@@ -504,14 +514,9 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
     drive->nweight = NEXTERNAL;
   }
   if (drive->network == NET_NONE) {
-    static const char* keys[] = {"layers", "inputs", "scales", "outputs", "weights"};
-    for (int k = 0; k < 5; k++) {
-      const char* text = mj_getPluginConfig(m, instance, keys[k]);
-      if (text && text[0]) {
-        mju_warning("papilio.drive: config '%s' needs a network (config 'network' paper or"
-                    " mlp)", keys[k]);
-        return -1;
-      }
+    if (refuse_keys(m, instance, kNetworkKeys, 5,
+                    "needs a network (config 'network' paper or mlp)")) {
+      return -1;
     }
     drive->nweight = 0;
     return 0;
@@ -529,15 +534,11 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
     drive->scale[IN_FLAP_STATE] = 1.0;
     drive->noutput = 1;
     drive->output[0] = OUT_FEATHERING;
-    for (int k = 0; k < 6; k++) {
-      static const char* keys[] = {"layers", "inputs", "scales", "outputs", "offset_range",
-                                   "amplitude_range"};
-      const char* text = mj_getPluginConfig(m, instance, keys[k]);
-      if (text && text[0]) {
-        mju_warning("papilio.drive: config '%s' applies to network mlp; the paper's network"
-                    " is 4-4-1 with fixed inputs", keys[k]);
-        return -1;
-      }
+    static const char* keys[] = {"layers", "inputs", "scales", "outputs", "offset_range",
+                                 "amplitude_range"};
+    if (refuse_keys(m, instance, keys, 6,
+                    "applies to network mlp; the paper's network is 4-4-1 with fixed inputs")) {
+      return -1;
     }
   } else if (drive->network == NET_MLP) {
     nsize = parse_numbers(m, instance, "layers", sizes, MAX_LAYERS + 1);

@@ -182,19 +182,24 @@ def test_bad_render_options_are_refused(run_dir, tmp_path, capsys):
     assert not (tmp_path / "v.mp4").exists()
 
 
-def test_viewer_plays_the_flight_in_headless_chromium(run_dir, tmp_path):
+def _viewer_report(run_dirs, shot):
+    """check_viewer.mjs's report of the viewer of run_dirs in headless Chromium."""
     from papilio import viewer
-    server, _ = viewer.serve_in_thread([run_dir, run_dir], port=0)
+    server, _ = viewer.serve_in_thread(run_dirs, port=0)
     try:
-        shot = tmp_path / "viewer.png"
         result = subprocess.run(["node", str(TOOLS / "check_viewer.mjs"),
                                  viewer.address(server), str(shot)],
                                 capture_output=True, text=True, timeout=180)
         assert result.returncode == 0, result.stderr
-        report = json.loads(result.stdout.strip().splitlines()[-1])
+        return json.loads(result.stdout.strip().splitlines()[-1])
     finally:
         server.shutdown()
         server.server_close()
+
+
+def test_viewer_plays_the_flight_in_headless_chromium(run_dir, tmp_path):
+    shot = tmp_path / "viewer.png"
+    report = _viewer_report([run_dir, run_dir], shot)
     assert report["errors"] == [] and report["viewerErrors"] == []
     assert report["foreign"] == []  # everything from the local server: works offline
     assert report["duration"] == pytest.approx(0.4, abs=0.02)
@@ -364,15 +369,6 @@ def test_the_viewer_draws_each_courses_points(course_run, run_dir, tmp_path):
     runs = json.loads(files["/api/runs"])
     assert len(runs[0]["targets"]) == 2 and "targets" not in runs[1]
     assert runs[0]["reached_s"][1] is None and runs[0]["target_radius_m"] == 0.1
-    server, _ = viewer.serve_in_thread([course_run, run_dir], port=0)
-    try:
-        result = subprocess.run(["node", str(TOOLS / "check_viewer.mjs"),
-                                 viewer.address(server), str(tmp_path / "shot.png")],
-                                capture_output=True, text=True, timeout=180)
-        assert result.returncode == 0, result.stderr
-        report = json.loads(result.stdout.strip().splitlines()[-1])
-    finally:
-        server.shutdown()
-        server.server_close()
+    report = _viewer_report([course_run, run_dir], tmp_path / "shot.png")
     assert report["errors"] == [] and report["viewerErrors"] == []
     assert report["targets"] == 2

@@ -73,8 +73,9 @@ NAMES = ("none", *TASKS)
 
 DEFAULT_GUST = wind.GustParams(kind="1-cos", start_s=1.0, duration_s=0.5,
                                velocity_m_s=(0.0, 0.5, 0.0))
-"""The gust task's gust where the config gives none: 0.5 m/s from the side
-(the left) at its peak, 1 s into the flight, for 0.5 s. Assumption."""
+"""The gust task's gust where the config gives none: a side gust of 0.5 m/s
+at its peak from the right (blowing to +y, the butterfly's left), 1 s into the
+flight, for 0.5 s. Assumption: the gust target's 0.5 m/s."""
 GUST_COURSE_TOLERANCE_M = 0.1
 """The gust task's course tolerance where the config gives none, m: a waypoint's radius."""
 

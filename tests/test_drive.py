@@ -313,3 +313,23 @@ def test_a_fresh_mujoco_process_flies_the_written_model_through_rollout(tmp_path
     assert abs(final[2]) < 0.05  # level, as the network flies in papilio
     assert 1.0 < final[0] / 10.0 < 3.0
     assert state[drive.SCORE] > 9.9  # seconds within the cruise tolerance
+
+
+def test_the_external_mode_takes_the_hosts_commands_and_nothing_of_a_network(butterfly, curve):
+    mlp = controllers.ControllerParams(kind="mlp")
+    plain = drive.plugin_config(butterfly, curve, simulation.FlightParams())
+    with pytest.raises(drive.DriveError, match="replaces the network"):
+        drive.external(drive.plugin_config(butterfly, curve, simulation.FlightParams(), mlp),
+                       mlp)
+    cfg = drive.external(plain, mlp)
+    m = drive.with_drive(butterfly, cfg).model
+    data = mujoco.MjData(m)
+    state = data.plugin_state[drive.state_slice(m)]
+    assert state[drive.WEIGHTS:].tolist() == [0, 0, 0, 0, 1, 1]  # nominal until written
+    state[drive.WEIGHTS:] = [0.1, 0.2, 0.0, 0.0, 1.0, 1.0]  # feathering, rad
+    for _ in range(40):
+        mujoco.mj_step(m, data)
+    np.testing.assert_allclose(data.ctrl[list(butterfly.feather_ctrl)], [0.1, 0.2])
+    with pytest.raises(drive.DriveError, match="config 'weights' does not apply to network"
+                                               " external"):
+        drive.with_drive(butterfly, {**cfg, "weights": "0"})

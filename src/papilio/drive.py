@@ -125,6 +125,24 @@ def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve
     return config
 
 
+EXTERNAL = ("feathering_left", "feathering_right", "flap_offset_left", "flap_offset_right",
+            "flap_amplitude_left", "flap_amplitude_right")
+"""The commands a host writes into plugin_state at WEIGHTS in the external mode,
+in order: rad, rad, rad, rad, factor, factor."""
+
+
+def external(config: dict[str, str], controller: controllers.ControllerParams
+             ) -> dict[str, str]:
+    """config (plugin_config's, without a network) in the external mode: the host
+    sets the EXTERNAL commands before each control period, clipped to the ranges
+    of controller's offset and amplitude (and the feathering joint's)."""
+    if "network" in config:
+        raise DriveError("the external mode replaces the network: give a config without one")
+    return {**config, "network": "external",
+            "offset_range": _numbers(controller.flap_offset_range_rad),
+            "amplitude_range": _numbers(controller.flap_amplitude_range)}
+
+
 def with_drive(butterfly: model.ButterflyModel, config: dict[str, str],
                start: tuple[np.ndarray, np.ndarray] | None = None) -> model.ButterflyModel:
     """The butterfly with a papilio.drive instance of config, recompiled; with

@@ -52,8 +52,7 @@ from papilio import config, controllers, course, drive, experiments, fast, simul
 
 ENVS = {"papilio/Cruise-v0": "cruise", "papilio/Waypoints-v0": "waypoints"}
 """The registered ids and their tasks."""
-ACTIONS = ("feathering_left", "feathering_right", "flap_offset_left", "flap_offset_right",
-           "flap_amplitude_left", "flap_amplitude_right")
+ACTIONS = drive.EXTERNAL
 """What each action component sets (papilio.drive's external commands, in order)."""
 DEFAULT_DURATION_S = 5.0
 """An episode's flight time unless given, s."""
@@ -120,12 +119,9 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         self.flights = experiments.flights_of(rc, butterfly, self.curve, nthread=nthread)
         self.ntarget = len(rc.task.targets_m) if rc.task.flies_course else 0
         course_ = rc.task.course if rc.task.flies_course else None
-        cfg = drive.plugin_config(butterfly, self.curve, rc.flight, None,
-                                  fitness_name=rc.optimize.fitness, cruise=rc.cruise,
-                                  course_=course_)
-        cfg["network"] = "external"
-        cfg["offset_range"] = drive._numbers(rc.controller.flap_offset_range_rad)
-        cfg["amplitude_range"] = drive._numbers(rc.controller.flap_amplitude_range)
+        cfg = drive.external(drive.plugin_config(
+            butterfly, self.curve, rc.flight, None, fitness_name=rc.optimize.fitness,
+            cruise=rc.cruise, course_=course_), rc.controller)
         self.butterfly = drive.with_drive(butterfly, cfg)
         self.model = self.butterfly.model
         self._state = drive.state_slice(self.model)
@@ -155,9 +151,14 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
 
     # ------------------------------------------------------------------ state
 
-    def _points(self) -> np.ndarray:
+    def _course_columns(self) -> slice:
+        """Where each simulation's course points lie in plugin_state."""
         start = self._state.start + drive.WEIGHTS + len(ACTIONS) + self.ntarget
-        return self._plugin[:, start:start + 3 * self.ntarget].reshape(-1, self.ntarget, 3)
+        return slice(start, start + 3 * self.ntarget)
+
+    def _points(self) -> np.ndarray:
+        """(n, K, 3) each butterfly's course, m."""
+        return self._plugin[:, self._course_columns()].reshape(-1, self.ntarget, 3)
 
     def _start(self, ids: np.ndarray) -> None:
         """Reset simulations ids to the flight's start, each with its course."""
@@ -165,16 +166,11 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         self._qpos[ids] = self.flights.initial_qpos()
         self._qvel[ids] = self.flights.initial_qvel()
         if self.ntarget:
-            points = self._points()
-            for i in ids:
-                course_points = (self.fixed_course if self.fixed_course is not None
-                                 else course.draw(self.np_random, self.ntarget))
-                points[i] = course_points
-            start = self._state.start + drive.WEIGHTS + len(ACTIONS) + self.ntarget
-            self._plugin[ids, start:start + 3 * self.ntarget] = points[ids].reshape(len(ids), -1)
-            everything = self._points()
+            drawn = np.stack([self.fixed_course if self.fixed_course is not None
+                              else course.draw(self.np_random, self.ntarget) for _ in ids])
+            self._plugin[ids, self._course_columns()] = drawn.reshape(len(ids), -1)
             self._legs[ids] = np.linalg.norm(np.diff(np.concatenate(
-                [np.zeros((len(ids), 1, 3)), everything[ids]], axis=1), axis=1), axis=2)
+                [np.zeros((len(ids), 1, 3)), drawn], axis=1), axis=1), axis=2)
         self.sim.forward(ids=ids)
         self._done[ids] = False
         self._progress[ids] = self._course_progress()[ids] if self.ntarget else 0.0

@@ -48,9 +48,12 @@ def test_a_zero_action_flies_the_compiled_paths_flapping_only_flight():
     assert int(state[drive.STEPS]) == compiled.steps[0]
     reached = state[drive.WEIGHTS + len(env.ACTIONS):][:3]
     np.testing.assert_array_equal(reached, compiled.course_reached_s[0])
-    # the rewards telescope: the progress at the end, less the start's, plus the bonus
-    assert rewards[0] == pytest.approx(rewards[1])
-    assert rewards[0] > 0
+    # the rewards telescope: the progress at the end (0 at the start), plus the bonus
+    passed = int(np.isfinite(reached).sum())
+    bonus = (rc.flight.duration_s - reached[-1]) / rc.flight.duration_s if passed == 3 else 0.0
+    progress = vector._course_progress()
+    np.testing.assert_allclose(rewards, progress + bonus, atol=1e-12)
+    assert passed >= 1 and rewards[0] >= 1
 
 
 def test_each_env_draws_its_own_course_and_the_seed_repeats_them():

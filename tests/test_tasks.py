@@ -106,14 +106,17 @@ def test_the_controller_sees_the_next_point_from_the_body():
             seen.append(observation)
             return np.zeros(len(observation.flight))
 
-    rc = _waypoints(duration_s=0.002, targets=((0.0, 0.5, 0.0),))  # half a metre to the left
-    rc = dataclasses.replace(rc, flight=dataclasses.replace(rc.flight, initial_pitch_rad=0.0))
+    # half a metre ahead, the body pitched 30 degrees nose up: the point lies below its nose
+    rc = _waypoints(duration_s=0.002, targets=((0.5, 0.0, 0.0),))
+    rc = dataclasses.replace(rc, flight=dataclasses.replace(rc.flight,
+                                                            initial_pitch_rad=math.radians(30)))
     butterfly, curve = experiments.build(rc)
     experiments.flights_of(rc, butterfly, curve).run(1, Spy(), sink=simulation.DISCARD)
     first = seen[0]
     assert first.target_distance_m[0] == pytest.approx(0.5, abs=1e-12)
-    assert first.target_left[0] == pytest.approx(1.0, abs=1e-12)
-    assert abs(first.target_forward[0]) < 1e-12 and abs(first.target_up[0]) < 1e-12
+    assert first.target_forward[0] == pytest.approx(math.cos(math.radians(30)), abs=1e-12)
+    assert first.target_up[0] == pytest.approx(-0.5, abs=1e-12)
+    assert abs(first.target_left[0]) < 1e-12
 
 
 def test_the_gust_task_holds_course_and_altitude_on_both_paths():
@@ -249,3 +252,20 @@ def test_random_courses_keep_their_legs_turns_and_climbs():
     turns = np.degrees(np.abs(np.diff(heading, axis=1)))
     assert turns.max() <= course.TURN_DEG + 1e-9 and turns.max() > 80
     np.testing.assert_array_equal(course.draws(seed=0, count=200, points=4), drawn)
+
+
+def test_a_course_passed_before_a_failure_in_the_same_chunk_counts_on_both_paths():
+    """Flapping only (one 1 s chunk on the Python path), the body over 1.6 m/s at
+    0.024 s (a numerical end), the point passed at 0.0034 s, before it: both
+    paths end the flight there, complete."""
+    rc = config.from_dict({"preset": "swallowtail",
+                           "flight": {"duration_s": 0.5, "divergence_speed_m_s": 1.6}})
+    butterfly, curve = experiments.build(rc)
+    free = simulation.Flights(butterfly, curve, rc.flight, nthread=1).run(1)
+    assert free.terminated == [simulation.NUMERICAL] and free.steps[0] > 200
+    rc = tasks.apply(rc, "waypoints", ((0.105, 0.0, 0.0),))
+    flights = experiments.flights_of(rc, butterfly, curve)
+    python = flights.run(1, sink=simulation.DISCARD)
+    compiled = drive.CompiledFlights(flights, fitness_name="waypoints").run(n=1)
+    assert python.terminated == compiled.terminated == [simulation.COMPLETE]
+    assert python.steps.tolist() == compiled.steps.tolist() == [41]

@@ -235,14 +235,19 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         start = self._state.start + drive.WEIGHTS
         self._plugin[:, start:start + len(ACTIONS)] = self._commands(actions)
         stepping = np.flatnonzero(~np.isin(np.arange(self.num_envs), restart))
+        warnings = self.sim.warning[:, :, 1]
+        before = warnings.sum(axis=1)
+        failed = np.zeros(self.num_envs, dtype=bool)
         try:  # the restarted ones only reset (gymnasium's next-step autoreset)
             if len(stepping):
                 self.sim.rollout(self.control_steps, record=(), ids=stepping)
-        except mjbatch.SimulationError:
-            pass  # those simulations stopped: their state is non-finite or stale
+        except mjbatch.SimulationError as error:  # they kept their state: a numerical end
+            failed[np.asarray(error.ids, dtype=int)] = True
+        failed |= warnings.sum(axis=1) > before  # a warned one stopped stepping there
         state = self._plugin[:, self._state]
         status = state[:, drive.STATUS].astype(int)
-        finite = np.isfinite(self._qpos).all(axis=1) & np.isfinite(self._qvel).all(axis=1)
+        finite = (np.isfinite(self._qpos).all(axis=1) & np.isfinite(self._qvel).all(axis=1)
+                  & ~failed)
         rc = self.run_config
         if self.task == "cruise":
             forward, _ = self.flights._com_velocity_xz(np.array(self._qpos),
@@ -253,9 +258,10 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         else:
             progress = self._course_progress()
             reward = progress - self._progress
-            complete = status == 4
+            complete = status == 4  # the bonus of the waypoints fitness, from the pass time
+            last = state[:, drive.WEIGHTS + len(ACTIONS) + self.ntarget - 1]
             reward = reward + np.where(
-                complete, (rc.flight.duration_s - self._time.ravel()) / rc.flight.duration_s, 0.0)
+                complete, (rc.flight.duration_s - last) / rc.flight.duration_s, 0.0)
             self._progress = progress
         reward = np.where(finite, reward, 0.0)
         reward[restart] = 0.0

@@ -677,8 +677,8 @@ class Flights:
                        else f"body speed above {p.divergence_speed_m_s} m/s")
             if len(first_high) and first_high[0] < stop:
                 stop, reason, why = int(first_high[0]) + 1, ALTITUDE, ""
-            if complete_at[i] <= stop and reason != NUMERICAL:  # the last point's step counts
-                stop, reason, why = int(complete_at[i]), COMPLETE, ""
+            if complete_at[i] <= stop:  # passed before any other end: the last point's step
+                stop, reason, why = int(complete_at[i]), COMPLETE, ""  # counts, no later one
             counted[i] = stop
             # samples are states that lived: not the one that left the band
             keep = sample_at[sample_at < (stop - 1 if reason == ALTITUDE else stop)]

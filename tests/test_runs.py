@@ -14,9 +14,15 @@ from papilio import optimization, runs
 PAPILIO = [sys.executable, "-m", "papilio.cli"]
 
 
+def _interruptible() -> None:
+    """In the child: Ctrl-C's default, whatever this process was given (a shell runs
+    a background job with SIGINT ignored, and an ignored signal stays so across exec)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(*args):
     return subprocess.Popen([*PAPILIO, *args, "--quiet"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_interruptible)
 
 
 def _wait_for(condition, what, timeout=120):

@@ -91,3 +91,33 @@ def test_a_fast_runs_best_network_replays_on_the_python_path(tmp_path):
     # the optimiser flew the compiled path; the replay flies Python's: the same H
     assert result["own settings"]["ratio"] == pytest.approx(1.0, abs=1e-9)
     assert {"paper dt, the run's servos", "paper-dt mode", "converged (paper dt / 4)"} <= set(result)
+
+
+def _load_task_study(name):
+    spec = importlib.util.spec_from_file_location(name, STUDIES / "tasks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_task_studies_scripts_read_their_runs(tmp_path):
+    from papilio import cli
+    run = tmp_path / "course"
+    assert cli.main(["optimize", "--fast", "--config", str(STUDIES / "tasks" / "generalise.toml"),
+                     "--duration", "0.3", "--particles", "2", "--iterations", "1",
+                     "--out", str(run), "--quiet"]) == 0
+    unseen = _load_task_study("unseen").fly(run, seed=5, count=2)
+    for path in ("compiled", "python"):
+        assert unseen[path]["success_rate"] == unseen[path]["done"] / 2
+        assert len(unseen[path]["passed"]) == 2
+    gust = tmp_path / "gust"
+    assert cli.main(["fly", "--config", str(STUDIES / "tasks" / "gust.toml"), "--duration",
+                     "1.6", "--out", str(gust), "--quiet"]) == 0
+    deviation = _load_task_study("deviation").deviation(gust)
+    assert deviation["gust"] == "1-cos" and deviation["flown_s"] > 0
+    fly = tmp_path / "fly"
+    assert cli.main(["fly", "--weights", str(run), "--out", str(fly), "--quiet"]) == 0
+    _load_task_study("figures").course_figure(fly, tmp_path)
+    _load_task_study("figures").gust_figure([gust], tmp_path)
+    assert (tmp_path / "waypoints.png").stat().st_size > 1000
+    assert (tmp_path / "gust.png").stat().st_size > 1000

@@ -56,8 +56,15 @@ class Course:
     def legs_m(self) -> np.ndarray:
         """(K,) the length of each leg: from the start (the origin) or the point
         before to each point, m."""
-        points = self.points
-        return np.linalg.norm(np.diff(np.vstack([np.zeros(3), points]), axis=0), axis=1)
+        return legs(self.points)
+
+
+def legs(points: np.ndarray) -> np.ndarray:
+    """(..., K) the leg lengths of courses (..., K, 3): from the start (the origin)
+    or the point before to each point, m."""
+    points = np.asarray(points, dtype=float)
+    start = np.zeros((*points.shape[:-2], 1, 3))
+    return np.linalg.norm(np.diff(np.concatenate([start, points], axis=-2), axis=-2), axis=-1)
 
 
 def load(path: str | pathlib.Path) -> tuple[tuple[float, float, float], ...]:

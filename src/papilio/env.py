@@ -169,8 +169,7 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
             drawn = np.stack([self.fixed_course if self.fixed_course is not None
                               else course.draw(self.np_random, self.ntarget) for _ in ids])
             self._plugin[ids, self._course_columns()] = drawn.reshape(len(ids), -1)
-            self._legs[ids] = np.linalg.norm(np.diff(np.concatenate(
-                [np.zeros((len(ids), 1, 3)), drawn], axis=1), axis=1), axis=2)
+            self._legs[ids] = course.legs(drawn)
         self.sim.forward(ids=ids)
         self._done[ids] = False
         self._progress[ids] = self._course_progress()[ids] if self.ntarget else 0.0

@@ -240,9 +240,7 @@ class Waypoints:
         terms = self.factors(record)
         passed, count = terms["passed"], len(self.course.targets_m)
         if record.course_points_m is not None:  # each flight's own course
-            steps = np.diff(np.concatenate([np.zeros((len(passed), 1, 3)),
-                                            record.course_points_m], axis=1), axis=1)
-            legs = np.linalg.norm(steps, axis=2)
+            legs = course_.legs(record.course_points_m)
         else:
             legs = np.broadcast_to(self.course.legs_m(), (len(passed), count))
         leg = legs[np.arange(len(passed)), np.minimum(passed, count - 1)]

@@ -364,6 +364,7 @@ class Flights:
         # the body-frame arm's velocity w x ipos as a matrix product w @ arm_cross
         self._arm_cross = _cross(np.eye(3), self._body_ipos)
         self._qpos0 = self.initial_qpos()
+        self._com0 = self._com(self._qpos0)  # the start's centre of mass, world, m
         self._qvel0 = self.initial_qvel()
         self._commands = _FlapCommands(butterfly, curve, params.dt_s, params.nstep)
 
@@ -486,7 +487,7 @@ class Flights:
         raw.store(np.arange(n), 0, self._qpos0, self._qvel0,
                   sim.bind("qfrc_passive")[:, 0:3], 0.0, _UNMODULATED)
         raw.final_qpos[:] = self._qpos0
-        com0 = self._com(self._qpos0)
+        com0 = self._com0
         active = np.arange(n)
         feather = np.zeros((n, 2))  # left, right
         modulation = _FlapModulation(n, self.curve, b.butterfly.flap_range_rad,
@@ -570,7 +571,7 @@ class Flights:
         too; with a course's progress, the next point seen from the body."""
         rates = {}
         if progress_ is not None:
-            com = self._com(qpos) - self._com(self._qpos0)
+            com = self._com(qpos) - self._com0
             seen = _rotate(_conjugate(qpos[:, 3:7]), progress_.target(flights) - com)
             distance = np.linalg.norm(seen, axis=1)
             direction = seen / np.maximum(distance, 1e-12)[:, None]
@@ -632,14 +633,15 @@ class Flights:
                 finite = np.isfinite(qpos).all(axis=-1) & np.isfinite(qvel).all(axis=-1)
                 speed2 = np.einsum("mki,mki->mk", qvel[..., 0:3], qvel[..., 0:3])
                 bad = ~finite | (speed2 > p.divergence_speed_m_s**2)
+            lateral = score is not None and getattr(score, "needs_lateral", False)
+            # the whole track, where the course or the score's course tolerance needs it
+            track = self._com(qpos) - com0 if progress_ is not None or lateral else None
             terms = None
-            if score is not None and getattr(score, "needs_lateral", False):
-                lateral = self._com(qpos)[..., 1] - com0[1]
-                terms = score(com_x - com0[0], altitude, lateral)
+            if lateral:
+                terms = score(com_x - com0[0], altitude, track[..., 1])
             elif score is not None:
                 terms = score(com_x - com0[0], altitude)
             if progress_ is not None:
-                track = self._com(qpos) - com0
                 complete_at = progress_.walk(active, track, step, p.dt_s, commit=False)
             else:
                 complete_at = np.full(len(active), k + 1)

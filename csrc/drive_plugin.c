@@ -86,6 +86,10 @@
 //                    both wings, or per side: feathering_left feathering_right
 //                    flap_offset_left flap_offset_right flap_amplitude_left
 //                    flap_amplitude_right (not a shared one and its sides)
+//   mirror           false or true (mlp, shared outputs): the outputs set the
+//                    left wing; the right wing's come from a second pass on
+//                    the state's mirror image (roll, roll_rate, yaw_rate and
+//                    target_left negated)                      default false
 //   offset_range     "low high" of flap_offset, rad          default "-0.349 0.349"
 //   amplitude_range  "low high" of flap_amplitude            default "0.7 1.1"
 //   weights          the network's weights (layer by layer: matrix row-major, biases)
@@ -160,7 +164,7 @@ static int output_side(int output) { return output < NKIND ? -1 : (output - NKIN
 
 static const char* kAttributes[] = {
     "keyframes", "frequency", "servo", "body", "flap", "feather", "control_period",
-    "network", "layers", "inputs", "scales", "outputs", "offset_range",
+    "network", "layers", "inputs", "scales", "outputs", "mirror", "offset_range",
     "amplitude_range", "weights", "altitude_limit", "divergence_speed", "fitness",
     "level_band", "altitude_tolerance", "course_tolerance", "targets", "target_radius"};
 
@@ -184,6 +188,7 @@ typedef struct {
   int sizes[MAX_LAYERS + 1];
   int input[NINPUT_KIND], output[NOUTPUT_KIND];
   double scale[NINPUT_KIND];
+  int mirror;  // 1: the right wing's outputs from the inputs' mirror image
   double low[NOUTPUT_KIND], nominal[NOUTPUT_KIND], high[NOUTPUT_KIND];
   double half[NOUTPUT_KIND], shift[NOUTPUT_KIND], tanh_shift[NOUTPUT_KIND];
   int modulates;
@@ -500,9 +505,11 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
   static const char* kNetworks[] = {"none", "paper", "mlp", "external"};
   drive->network = read_choice(m, instance, "network", kNetworks, 4, NET_NONE);
   if (drive->network < 0) return -1;
-  static const char* kNetworkKeys[] = {"layers", "inputs", "scales", "outputs", "weights"};
+  static const char* kNetworkKeys[] = {"layers", "inputs", "scales", "outputs", "mirror",
+                                       "weights"};
+  drive->mirror = 0;
   if (drive->network == NET_EXTERNAL) {
-    if (refuse_keys(m, instance, kNetworkKeys, 5,
+    if (refuse_keys(m, instance, kNetworkKeys, 6,
                     "does not apply to network external (the host writes the commands into"
                     " plugin_state)")) {
       return -1;
@@ -514,7 +521,7 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
     drive->nweight = NEXTERNAL;
   }
   if (drive->network == NET_NONE) {
-    if (refuse_keys(m, instance, kNetworkKeys, 5,
+    if (refuse_keys(m, instance, kNetworkKeys, 6,
                     "needs a network (config 'network' paper or mlp)")) {
       return -1;
     }
@@ -534,9 +541,9 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
     drive->scale[IN_FLAP_STATE] = 1.0;
     drive->noutput = 1;
     drive->output[0] = OUT_FEATHERING;
-    static const char* keys[] = {"layers", "inputs", "scales", "outputs", "offset_range",
-                                 "amplitude_range"};
-    if (refuse_keys(m, instance, keys, 6,
+    static const char* keys[] = {"layers", "inputs", "scales", "outputs", "mirror",
+                                 "offset_range", "amplitude_range"};
+    if (refuse_keys(m, instance, keys, 7,
                     "applies to network mlp; the paper's network is 4-4-1 with fixed inputs")) {
       return -1;
     }
@@ -563,6 +570,17 @@ static int read_network(const mjModel* m, int instance, Drive* drive) {
                       kOutputNames[drive->output[b]]);
           return -1;
         }
+      }
+    }
+    static const char* kBooleans[] = {"false", "true"};
+    drive->mirror = read_choice(m, instance, "mirror", kBooleans, 2, 0);
+    if (drive->mirror < 0) return -1;
+    for (int o = 0; o < drive->noutput && drive->mirror; o++) {
+      if (output_side(drive->output[o]) >= 0) {
+        mju_warning("papilio.drive: config 'mirror' true takes outputs for both wings"
+                    " (feathering, flap_offset, flap_amplitude), each then set per wing,"
+                    " got '%s'", kOutputNames[drive->output[o]]);
+        return -1;
       }
     }
     if (drive->ninput != sizes[0] || drive->noutput != sizes[nsize - 1]) {
@@ -803,6 +821,28 @@ static double body_roll(const mjtNum* quat) {
   return atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y));
 }
 
+// The network's layers on drive->scratch[0] (its scaled inputs), weights w
+// (papilio.controllers.MLPController's layout); returns its last layer's values.
+static const double* run_network(Drive* drive, const mjtNum* w) {
+  double* in = drive->scratch[0];
+  double* out = drive->scratch[1];
+  for (int l = 0; l < drive->nlayer; l++) {
+    int nin = drive->sizes[l], nout = drive->sizes[l + 1];
+    const mjtNum* bias = w + nin * nout;
+    for (int i = 0; i < nout; i++) {
+      double sum = 0.0;
+      for (int j = 0; j < nin; j++) sum += w[nin * i + j] * in[j];
+      sum += bias[i];
+      out[i] = l + 1 < drive->nlayer ? tanh(sum) : sum;
+    }
+    w = bias + nout;
+    double* swap = in;
+    in = out;
+    out = swap;
+  }
+  return in;
+}
+
 // Run the network on the data's state; store its outputs in state.
 static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtNum* state,
                     double time) {
@@ -856,43 +896,36 @@ static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtN
       value[IN_TARGET_DISTANCE] = distance;
     }
 
-    double* in = drive->scratch[0];
-    double* out = drive->scratch[1];
-    for (int i = 0; i < drive->ninput; i++) {
-      in[i] = value[drive->input[i]] / drive->scale[drive->input[i]];
-    }
-    const mjtNum* w = state + STATE_WEIGHTS;
-    for (int l = 0; l < drive->nlayer; l++) {
-      int nin = drive->sizes[l], nout = drive->sizes[l + 1];
-      const mjtNum* bias = w + nin * nout;
-      for (int i = 0; i < nout; i++) {
-        double sum = 0.0;
-        for (int j = 0; j < nin; j++) sum += w[nin * i + j] * in[j];
-        sum += bias[i];
-        out[i] = l + 1 < drive->nlayer ? tanh(sum) : sum;
+    // mirrored, the right wing's pass sees the state reflected left to right
+    for (int pass = 0; pass < 1 + drive->mirror; pass++) {
+      double* in = drive->scratch[0];
+      for (int i = 0; i < drive->ninput; i++) {
+        int kind = drive->input[i];
+        double sign = pass && (kind == IN_ROLL || kind == IN_ROLL_RATE || kind == IN_YAW_RATE ||
+                               kind == IN_TARGET_LEFT) ? -1.0 : 1.0;
+        in[i] = sign * value[kind] / drive->scale[kind];
       }
-      w = bias + nout;
-      double* swap = in;
-      in = out;
-      out = swap;
-    }
-    for (int o = 0; o < drive->noutput; o++) {
-      double y;
-      if (drive->network == NET_PAPER) {
-        y = drive->low[o] + (drive->high[o] - drive->low[o]) * 0.5 * (1.0 + tanh(in[o]));
-      } else {
-        y = drive->nominal[o] + drive->half[o] * (tanh(in[o] + drive->shift[o])
-                                                  - drive->tanh_shift[o]);
-        y = fmin(fmax(y, drive->low[o]), drive->high[o]);
-      }
-      int kind = output_kind(drive->output[o]), side = output_side(drive->output[o]);
-      double* target = kind == OUT_FEATHERING ? feathering
-                       : kind == OUT_OFFSET   ? offset
-                                              : amplitude;
-      if (side < 0) {
-        target[0] = target[1] = y;
-      } else {
-        target[side] = y;
+      const double* last = run_network(drive, state + STATE_WEIGHTS);
+      for (int o = 0; o < drive->noutput; o++) {
+        double y;
+        if (drive->network == NET_PAPER) {
+          y = drive->low[o] + (drive->high[o] - drive->low[o]) * 0.5 * (1.0 + tanh(last[o]));
+        } else {
+          y = drive->nominal[o] + drive->half[o] * (tanh(last[o] + drive->shift[o])
+                                                    - drive->tanh_shift[o]);
+          y = fmin(fmax(y, drive->low[o]), drive->high[o]);
+        }
+        int kind = output_kind(drive->output[o]), side = output_side(drive->output[o]);
+        double* target = kind == OUT_FEATHERING ? feathering
+                         : kind == OUT_OFFSET   ? offset
+                                                : amplitude;
+        if (drive->mirror) {
+          target[pass] = y;
+        } else if (side < 0) {
+          target[0] = target[1] = y;
+        } else {
+          target[side] = y;
+        }
       }
     }
   }

@@ -426,6 +426,45 @@ def test_per_side_outputs_set_each_wing_and_leave_the_rest_nominal():
     assert isinstance(out, np.ndarray) and out.shape == (50, 2)
 
 
+def test_a_mirrored_mlp_gives_the_right_wing_the_left_wings_command_in_the_mirror_image():
+    mirrored = controllers.ControllerParams(
+        kind="mlp", hidden=(4,), mirror=True,
+        inputs=("pitch", "roll", "yaw_rate", "flap_state", "roll_rate"),
+        outputs=("feathering", "flap_offset", "flap_amplitude"))
+    assert mirrored.per_side and mirrored.nweight == 5 * 4 + 4 + 4 * 3 + 3
+    rng = np.random.default_rng(8)
+    obs = dataclasses.replace(observation(40, rng), roll_rad=rng.uniform(-1, 1, 40),
+                              yaw_rate_rad_s=rng.uniform(-10, 10, 40),
+                              roll_rate_rad_s=rng.uniform(-30, 30, 40))
+    network = controllers.MLPController(mirrored, rng.normal(0, 1, (40, mirrored.nweight)),
+                                        FEATHER)
+    command = network(obs)
+    flipped = network(dataclasses.replace(obs, roll_rad=-obs.roll_rad,
+                                          yaw_rate_rad_s=-obs.yaw_rate_rad_s,
+                                          roll_rate_rad_s=-obs.roll_rate_rad_s))
+    for field in ("feathering_rad", "flap_offset_rad", "flap_amplitude"):
+        value, mirror = getattr(command, field), getattr(flipped, field)
+        assert value.shape == (40, 2)
+        np.testing.assert_array_equal(value[:, ::-1], mirror)
+        assert np.all(value[:, 0] != value[:, 1])  # a rolled, yawing state: the sides differ
+    level = network(dataclasses.replace(obs, roll_rad=0 * obs.roll_rad,
+                                        yaw_rate_rad_s=0 * obs.yaw_rate_rad_s,
+                                        roll_rate_rad_s=0 * obs.roll_rate_rad_s))
+    np.testing.assert_array_equal(level.feathering_rad[:, 0], level.feathering_rad[:, 1])
+
+
+def test_a_task_gives_a_mirrored_network_the_shared_outputs():
+    run_config = config.from_dict({"task": {"name": "waypoints",
+                                            "targets_m": [[0.5, 0.0, 0.0]]},
+                                   "controller": {"mirror": True}})
+    assert run_config.controller.kind == "mlp" and run_config.controller.mirror
+    assert run_config.controller.outputs == controllers.SHARED_OUTPUTS
+    assert "target_left" in run_config.controller.inputs
+    with pytest.raises(config.ConfigError, match="controller.mirror applies to"
+                                                 " controller.kind = 'mlp'"):
+        config.from_dict({"controller": {"mirror": True}})
+
+
 @pytest.mark.parametrize("outputs", [("feathering", "feathering_left"),
                                      ("flap_offset_right", "flap_offset")])
 def test_a_shared_output_and_its_side_are_refused(outputs):

@@ -138,7 +138,19 @@ def _per_side():
     return run_config, weights
 
 
-@pytest.mark.parametrize("network", [_cruise, _per_side])
+def _mirrored():
+    """A swallowtail whose mlp sets each wing from its own pass, the right one on
+    the mirror image of the state."""
+    run_config = config.from_dict({"preset": "swallowtail", "controller": {
+        "kind": "mlp", "hidden": [6], "mirror": True,
+        "inputs": ["pitch", "roll", "altitude", "roll_rate", "yaw_rate", "pitch_rate",
+                   "flap_state"],
+        "outputs": ["feathering", "flap_offset", "flap_amplitude"]}})
+    weights = np.random.default_rng(6).normal(0, 0.5, run_config.controller.nweight)
+    return run_config, weights
+
+
+@pytest.mark.parametrize("network", [_cruise, _per_side, _mirrored])
 def test_network_outputs_match_the_controller_on_the_same_state(network):
     run_config, weights = network()
     butterfly, curve = experiments.build(run_config)
@@ -197,6 +209,42 @@ def test_a_per_side_network_flies_as_on_the_python_path():
     np.testing.assert_allclose(compiled.final_com_m, python.final_com_m, atol=1e-9)
     # the sides differ: the flight turns and rolls away from a straight line
     assert abs(python.final_com_m[0, 1]) > 1e-4
+
+
+def test_a_mirrored_network_flies_as_on_the_python_path_and_keeps_the_flight_symmetric():
+    run_config, weights = _mirrored()
+    run_config = dataclasses.replace(run_config, flight=dataclasses.replace(
+        run_config.flight, duration_s=0.3))
+    python, compiled = _python_and_compiled(run_config, weights[None], "cruise")
+    assert compiled.terminated == python.terminated
+    np.testing.assert_allclose(compiled.final_com_m, python.final_com_m, atol=1e-9)
+    # without lateral inputs the two passes give the wings the same strokes: the
+    # butterfly drifts sideways only by the float32 mesh's asymmetry (about 1e-6 m),
+    # where the per-side network above turns away by more than 1e-4 m (with roll and
+    # yaw inputs, this random network's feedback grows that asymmetry to millimetres)
+    controller = dataclasses.replace(run_config.controller,
+                                     inputs=("pitch", "altitude", "pitch_rate", "flap_state"))
+    run_config = dataclasses.replace(run_config, controller=controller)
+    weights = np.random.default_rng(6).normal(0, 0.5, controller.nweight)
+    python, compiled = _python_and_compiled(run_config, weights[None], "cruise")
+    np.testing.assert_allclose(compiled.final_com_m, python.final_com_m, atol=1e-9)
+    assert 1e-9 < abs(python.final_com_m[0, 1]) < 2e-5
+
+
+def test_mirror_takes_shared_outputs_only(butterfly, curve):
+    with pytest.raises(controllers.ControllerError, match="controller.mirror = true takes"
+                                                          " outputs for both wings"):
+        controllers.ControllerParams(kind="mlp", inputs=("roll",), mirror=True,
+                                     outputs=("feathering_left",)).validate()
+    mlp = controllers.ControllerParams(kind="mlp", hidden=(3,), inputs=("roll",),
+                                       outputs=("feathering_left",))
+    cfg = drive.plugin_config(butterfly, curve, simulation.FlightParams(), mlp)
+    cfg["mirror"] = "true"
+    with pytest.raises(drive.DriveError, match="config 'mirror' true takes outputs for both"):
+        drive.with_drive(butterfly, cfg)
+    cfg["mirror"] = "yes"
+    with pytest.raises(drive.DriveError, match="config 'mirror' must be one of false, true"):
+        drive.with_drive(butterfly, cfg)
 
 
 def test_a_flight_that_leaves_the_band_ends_on_the_same_step():

@@ -232,6 +232,7 @@ _SECTIONS: dict[str, dict[str, _Converter]] = {
         "hidden": _plain("hidden", _integers, list),
         "inputs": _plain("inputs", _strings, list),
         "outputs": _plain("outputs", _strings, list),
+        "mirror": _plain("mirror", _boolean),
         "flap_offset_range_deg": _degrees_pair("flap_offset_range_rad"),
         "flap_amplitude_range": _plain("flap_amplitude_range", lambda v: _numbers(v, 2), list),
     },

@@ -191,6 +191,9 @@ class Input:
     """True for the velocities, which the simulation computes only when asked."""
     course: bool = False
     """True for the next waypoint's direction and distance, which need a course."""
+    lateral: bool = False
+    """True where the input changes sign in the left-right mirror image of the
+    flight (roll, its rate, the yaw rate, the target's left component)."""
 
 
 INPUTS: dict[str, Input] = {
@@ -201,11 +204,11 @@ INPUTS: dict[str, Input] = {
     "forward_velocity": Input("forward_velocity_m_s", 2.0, velocity=True),
     "vertical_velocity": Input("vertical_velocity_m_s", 1.0, velocity=True),
     "pitch_rate": Input("pitch_rate_rad_s", 30.0, velocity=True),  # the wingbeat's swing
-    "roll": Input("roll_rad", math.pi / 2),
-    "roll_rate": Input("roll_rate_rad_s", 30.0, velocity=True),  # as the pitch rate
-    "yaw_rate": Input("yaw_rate_rad_s", 10.0, velocity=True),  # a turn of 90 deg in 0.16 s
+    "roll": Input("roll_rad", math.pi / 2, lateral=True),
+    "roll_rate": Input("roll_rate_rad_s", 30.0, velocity=True, lateral=True),  # as the pitch rate
+    "yaw_rate": Input("yaw_rate_rad_s", 10.0, velocity=True, lateral=True),  # a turn of 90 deg in 0.16 s
     "target_forward": Input("target_forward", 1.0, course=True),
-    "target_left": Input("target_left", 1.0, course=True),
+    "target_left": Input("target_left", 1.0, course=True, lateral=True),
     "target_up": Input("target_up", 1.0, course=True),
     "target_distance": Input("target_distance_m", 1.0, course=True),  # a course's legs
 }
@@ -237,6 +240,12 @@ class ControllerParams:
     """Inputs, in order, from INPUTS."""
     outputs: tuple[str, ...] = SHARED_OUTPUTS
     """Outputs, in order, from OUTPUTS."""
+    mirror: bool = False
+    """True: a left-right symmetric controller. The outputs (shared names only)
+    set the left wing; the right wing's come from the same network on the
+    flight's mirror image, its lateral inputs (Input.lateral) negated. Turning
+    left and turning right are then one skill, and a symmetric state gets a
+    symmetric stroke. Assumption (papilio's): the butterfly is symmetric."""
     flap_offset_range_rad: tuple[float, float] = (-20 * _DEG, 20 * _DEG)
     """Range of the flapping offset, rad (config in deg). Assumption: about the
     offset that the joint's range leaves to an amplitude of 0.75 of the default curve."""
@@ -251,7 +260,7 @@ class ControllerParams:
         if self.kind == "paper":
             default = ControllerParams()
             for field, key in (("hidden", "hidden"), ("inputs", "inputs"),
-                               ("outputs", "outputs"),
+                               ("outputs", "outputs"), ("mirror", "mirror"),
                                ("flap_offset_range_rad", "flap_offset_range_deg"),
                                ("flap_amplitude_range", "flap_amplitude_range")):
                 if getattr(self, field) != getattr(default, field):
@@ -281,6 +290,11 @@ class ControllerParams:
             if name in self.outputs and sided:
                 raise ControllerError(f"controller.outputs names {name!r} for both wings and"
                                       f" {sided[0]!r} for one: choose one of the two")
+        sided = [name for name in self.outputs if name not in SHARED_OUTPUTS]
+        if self.mirror and sided:
+            raise ControllerError(
+                f"controller.mirror = true takes outputs for both wings ({', '.join(SHARED_OUTPUTS)}),"
+                f" each then set per wing; got {sided[0]!r}")
         low, high = self.flap_offset_range_rad
         if not (-90 * _DEG < low < 0 < high < 90 * _DEG):
             raise ControllerError(
@@ -294,7 +308,8 @@ class ControllerParams:
     @property
     def per_side(self) -> bool:
         """Whether some output sets one wing only."""
-        return self.kind == "mlp" and any(name not in SHARED_OUTPUTS for name in self.outputs)
+        return self.kind == "mlp" and (self.mirror or any(name not in SHARED_OUTPUTS
+                                                          for name in self.outputs))
 
     @property
     def modulates_flapping(self) -> bool:
@@ -321,7 +336,7 @@ class ControllerParams:
         if self.kind == "paper":
             return f"paper {shape} (feathering)"
         return (f"mlp {shape} (inputs {', '.join(self.inputs)};"
-                f" outputs {', '.join(self.outputs)})")
+                f" outputs {', '.join(self.outputs)}{', mirrored per wing' if self.mirror else ''})")
 
 
 class MLPController:
@@ -386,6 +401,10 @@ class MLPController:
             len(observation.flight), dtype=int)
         signal = np.stack([getattr(observation, item.field) / item.scale
                            for item in self._inputs], axis=-1)
+        if self.params.mirror:  # the left wing's pass, then the right's on the mirror image
+            signs = np.array([-1.0 if item.lateral else 1.0 for item in self._inputs])
+            signal = np.concatenate([signal, signal * signs])
+            rows = np.concatenate([rows, rows])
         for matrix, bias in self._layers[:-1]:
             signal = np.tanh(np.einsum("nij,nj->ni", matrix[rows], signal) + bias[rows])
         matrix, bias = self._layers[-1]
@@ -393,13 +412,15 @@ class MLPController:
         values = np.clip(self._nominal + self._half * (np.tanh(out + self._shift)
                                                        - self._tanh_shift),
                          self._low, self._high)  # against rounding at saturation
-        n = len(rows)
+        n = len(observation.flight)
         per_side = self.params.per_side
         value = {"feathering": 0.0, "flap_offset": 0.0, "flap_amplitude": 1.0}
         value = {kind: np.full((n, 2) if per_side else n, nominal)
                  for kind, nominal in value.items()}
         for (kind, side), column in zip(self._kinds, values.T):
-            if side is None and per_side:
+            if self.params.mirror:
+                value[kind][:] = column.reshape(2, n).T
+            elif side is None and per_side:
                 value[kind][:] = column[:, None]
             elif side is None:
                 value[kind] = column

@@ -112,6 +112,8 @@ def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve
         config["scales"] = _numbers([controllers.INPUTS[name].scale
                                      for name in controller.inputs])
         config["outputs"] = " ".join(controller.outputs)
+        if controller.mirror:
+            config["mirror"] = "true"
         config["offset_range"] = _numbers(controller.flap_offset_range_rad)
         config["amplitude_range"] = _numbers(controller.flap_amplitude_range)
     if weights is not None:

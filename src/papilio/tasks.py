@@ -172,8 +172,11 @@ def apply(run_config: "config.RunConfig", name: str,
         task = TASKS[name]
         changes["optimize"] = dataclasses.replace(run_config.optimize, fitness=task.fitness)
         if run_config.controller.kind == "paper":
+            # a mirrored network takes the shared outputs, each then set per wing
+            outputs = (controllers.SHARED_OUTPUTS if run_config.controller.mirror
+                       else task.outputs)
             changes["controller"] = dataclasses.replace(
-                run_config.controller, kind="mlp", inputs=task.inputs, outputs=task.outputs)
+                run_config.controller, kind="mlp", inputs=task.inputs, outputs=outputs)
         if task.gust:
             if run_config.aero.gust.kind == "none":
                 changes["aero"] = dataclasses.replace(run_config.aero, gust=DEFAULT_GUST)

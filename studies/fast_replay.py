@@ -2,9 +2,11 @@
 
 Flies an optimize run's best network once more on the Python path: with the
 run's own settings, at the paper's dt with the run's servos, in the paper-dt
-mode (the paper's dt and papilio's default 1e4 rad/s servos), and converged
-(a quarter of the paper's dt, the default servos), and prints H of each
-against the optimiser's best:
+mode (the paper's dt and papilio's default 1e4 rad/s servos), converged
+(a quarter of the paper's dt, the default servos) and at a quarter of the
+paper's dt with the run's servos, and prints H of each
+against the optimiser's best (for a run trained on task.training_courses or
+task.training_starts, the mean H over those, as the optimiser scored it):
 
     .venv/bin/python studies/fast_replay.py RUN_DIR [RUN_DIR ...] [--json FILE]
 """
@@ -15,6 +17,8 @@ import argparse
 import dataclasses
 import json
 import pathlib
+
+import numpy as np
 
 from papilio import config, evaluation, experiments, fitness, model, optimization
 
@@ -36,13 +40,21 @@ def replay(run_dir: pathlib.Path) -> dict:
         "converged (paper dt / 4)": dataclasses.replace(
             run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S / 4),
             servo=model.ServoParams()),
+        "paper dt / 4, the run's servos": dataclasses.replace(
+            run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S / 4)),
     }
     result = {"run": str(run_dir), "fitness": variant, "optimiser_best_H": best}
+    # None, None: the run's own course, if any, and its own start
+    points, velocities = run_config.task.training_conditions(run_config.flight)
+    count = len(points if points is not None else velocities if velocities is not None else [0])
+    rows = np.repeat(weights[None], count, axis=0)
     for label, settings_config in settings.items():
-        _, h = evaluation.fly_weights(config.dumps(settings_config), weights[None], variant,
-                                      nthread=1)
-        result[label] = {"H": float(h[0]), "ratio": float(h[0] / best)}
-        print(f"{run_dir}: {label:28s} H {h[0]:.6g} ({h[0] / best:.3f} of the best)")
+        _, h = evaluation.fly_weights(config.dumps(settings_config), rows, variant,
+                                      nthread=1, course_points=points,
+                                      start_velocity_m_s=velocities)
+        h = float(np.mean(h))
+        result[label] = {"H": h, "ratio": h / best}
+        print(f"{run_dir}: {label:28s} H {h:.6g} ({h / best:.3f} of the best)")
     return result
 
 

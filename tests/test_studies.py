@@ -90,7 +90,8 @@ def test_a_fast_runs_best_network_replays_on_the_python_path(tmp_path):
     result = fast_replay.replay(run)
     # the optimiser flew the compiled path; the replay flies Python's: the same H
     assert result["own settings"]["ratio"] == pytest.approx(1.0, abs=1e-9)
-    assert {"paper dt, the run's servos", "paper-dt mode", "converged (paper dt / 4)"} <= set(result)
+    assert {"paper dt, the run's servos", "paper-dt mode", "converged (paper dt / 4)",
+            "paper dt / 4, the run's servos"} <= set(result)
 
 
 def _load_task_study(name):
@@ -107,9 +108,12 @@ def test_the_task_studies_scripts_read_their_runs(tmp_path):
                      "--duration", "0.3", "--particles", "2", "--iterations", "1",
                      "--out", str(run), "--quiet"]) == 0
     unseen = _load_task_study("unseen").fly(run, seed=5, count=2)
-    for path in ("compiled", "python"):
+    for path in ("compiled", "python", "paper_dt"):
         assert unseen[path]["success_rate"] == unseen[path]["done"] / 2
         assert len(unseen[path]["passed"]) == 2
+    # a run trained on random courses replays as the optimiser scored it: the mean over them
+    replay = _load("fast_replay").replay(run)
+    assert replay["own settings"]["ratio"] == pytest.approx(1.0, abs=1e-9)
     gust = tmp_path / "gust"
     assert cli.main(["fly", "--config", str(STUDIES / "tasks" / "gust.toml"), "--duration",
                      "1.6", "--out", str(gust), "--quiet"]) == 0

@@ -242,6 +242,52 @@ def test_training_courses_score_a_candidate_by_its_mean_over_them():
     np.testing.assert_allclose(scored.fitness, expected, atol=1e-12)
 
 
+def test_training_starts_score_a_candidate_by_its_mean_from_each_start_on_both_paths():
+    rc = config.from_dict({"preset": "swallowtail", "flight": {"duration_s": 0.3},
+                           "task": {"name": "cruise", "training_starts": 3, "start_seed": 4,
+                                    "start_spread_m_s": 0.2},
+                           "optimize": {"compiled": True}})
+    velocities = rc.task.training_velocities(rc.flight)
+    assert velocities.shape == (3, 3) and np.all(velocities[:, 1] == 0)
+    offsets = velocities - rc.flight.initial_velocity_m_s  # the swallowtail starts at 1.5 m/s
+    assert np.abs(offsets).max() <= 0.2 and np.ptp(offsets[:, 0]) > 0.01
+    np.testing.assert_array_equal(velocities, rc.task.training_velocities(rc.flight))
+    weights = np.random.default_rng(3).normal(0, 0.3, (2, rc.controller.nweight))
+    from papilio import evaluation
+    scored = evaluation.evaluate_chunk(config.dumps(rc), weights, "cruise", 1)
+    python = dataclasses.replace(rc, optimize=dataclasses.replace(rc.optimize, compiled=False))
+    np.testing.assert_allclose(evaluation.evaluate_chunk(config.dumps(python), weights,
+                                                         "cruise", 1).fitness,
+                               scored.fitness, rtol=1e-9)
+    expected = []
+    for row in weights:
+        each = []
+        for velocity in velocities:
+            single = dataclasses.replace(
+                rc, task=dataclasses.replace(rc.task, training_starts=0),
+                flight=dataclasses.replace(rc.flight, initial_velocity_m_s=tuple(velocity)))
+            each.append(evaluation.evaluate_chunk(config.dumps(single), row[None], "cruise",
+                                                  1).fitness[0])
+        assert np.ptp(each) > 0  # the starts differ
+        expected.append(np.mean(each))
+    np.testing.assert_allclose(scored.fitness, expected, atol=1e-12)
+
+
+def test_training_courses_from_training_starts_fly_every_pair():
+    rc = _waypoints(duration_s=0.2)
+    rc = dataclasses.replace(rc, task=dataclasses.replace(rc.task, training_courses=2,
+                                                          training_starts=3))
+    points, velocities = rc.task.training_conditions(rc.flight)
+    assert points.shape == (6, len(COURSE), 3) and velocities.shape == (6, 3)
+    pairs = {(p.tobytes(), v.tobytes()) for p, v in zip(points, velocities)}
+    assert len(pairs) == 6
+    with pytest.raises(config.ConfigError, match="task.start_spread_m_s must be a finite"
+                                                 " number > 0"):
+        config.from_dict({"task": {"name": "cruise", "start_spread_m_s": -0.1}})
+    with pytest.raises(config.ConfigError, match="task.training_starts must be an integer"):
+        config.from_dict({"task": {"name": "cruise", "training_starts": -1}})
+
+
 def test_random_courses_keep_their_legs_turns_and_climbs():
     drawn = course.draws(seed=0, count=200, points=4)
     steps = np.diff(np.concatenate([np.zeros((200, 1, 3)), drawn], axis=1), axis=1)

@@ -249,6 +249,9 @@ _SECTIONS: dict[str, dict[str, _Converter]] = {
         "radius_m": _plain("radius_m", _number),
         "training_courses": _plain("training_courses", _integer),
         "course_seed": _plain("course_seed", _integer),
+        "training_starts": _plain("training_starts", _integer),
+        "start_seed": _plain("start_seed", _integer),
+        "start_spread_m_s": _plain("start_spread_m_s", _number),
     },
 }
 

@@ -296,11 +296,12 @@ class CompiledFlights:
                              f" needs {self.nweight}")
 
     def run(self, weights: np.ndarray | None = None, n: int | None = None,
-            progress=None, course_points: np.ndarray | None = None
-            ) -> simulation.FlightRecord:
+            progress=None, course_points: np.ndarray | None = None,
+            start_velocity_m_s: np.ndarray | None = None) -> simulation.FlightRecord:
         """Fly one flight per row of weights (n flights without a network);
         course_points: (n, K, 3) a course for each flight, m, instead of the
-        config's (it needs one, of K points).
+        config's (it needs one, of K points); start_velocity_m_s: (n, 3) each
+        flight's initial velocity (simulation.Flights.run).
 
         Returns:
           a FlightRecord without samples: final_com_m, final_pitch_rad, steps,
@@ -316,7 +317,7 @@ class CompiledFlights:
         sim = mjbatch.Batch(model_, nsim=n, nthread=self.nthread)
         sim.reset()
         sim.bind("qpos")[:] = self.flights.initial_qpos()
-        sim.bind("qvel")[:] = self.flights.initial_qvel()
+        sim.bind("qvel")[:] = self.flights.start_qvel(n, start_velocity_m_s)
         plugin_state = sim.bind("plugin_state")
         if self.nweight:
             start = self._state.start + WEIGHTS

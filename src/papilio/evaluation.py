@@ -73,39 +73,47 @@ def fitness_for(config_toml: str, variant: str
 
 def fly_weights(config_toml: str, weights: np.ndarray, variant: str, nthread: int,
                 sink: simulation.SampleSink | None = None,
-                course_points: np.ndarray | None = None
+                course_points: np.ndarray | None = None,
+                start_velocity_m_s: np.ndarray | None = None
                 ) -> tuple[simulation.FlightRecord, np.ndarray]:
     """Fly one flight per weight vector (rows of weights) with the config's
     controller; return the record and H of the fitness variant.
     sink: where the samples go (Flights.run); None keeps them in the record.
-    course_points: (n, K, 3) each flight's course (Flights.run)."""
+    course_points: (n, K, 3) each flight's course; start_velocity_m_s: (n, 3)
+    each flight's initial velocity (Flights.run)."""
     flights = flights_for(config_toml, nthread)
     controller = controllers.make(config_for(config_toml).controller, weights,
                                   flights.butterfly.butterfly.feather_range_rad)
     score = fitness_for(config_toml, variant)
     record = flights.run(len(weights), controller, score=score, sink=sink,
-                         power=score.needs_power, course_points=course_points)
+                         power=score.needs_power, course_points=course_points,
+                         start_velocity_m_s=start_velocity_m_s)
     return record, score.flight_fitness(record)
 
 
 def evaluate_chunk(config_toml: str, weights: np.ndarray, variant: str,
                    nthread: int) -> Evaluation:
     """Evaluate weight vectors (rows) in one Batch: in the papilio.drive plugin
-    with optimize.compiled, else on the Python path. With task.training_courses,
-    each flies every training course and scores its mean H (the first course's
-    end and final x stand for it)."""
-    points = config_for(config_toml).task.training_points()
+    with optimize.compiled, else on the Python path. With task.training_courses
+    or task.training_starts, each flies every training condition
+    (tasks.TaskParams.training_conditions) and scores its mean H (the first
+    one's end and final x stand for it)."""
+    run_config = config_for(config_toml)
+    points, velocities = run_config.task.training_conditions(run_config.flight)
     m = len(weights)
-    if points is not None:  # candidate i flies courses i * N ... i * N + N - 1
-        weights = np.repeat(weights, len(points), axis=0)
-        points = np.tile(points, (m, 1, 1))
-    if config_for(config_toml).optimize.compiled:
-        record = compiled_for(config_toml, variant, nthread).run(weights, course_points=points)
+    per = len(points if points is not None else velocities if velocities is not None else [0])
+    # candidate i flies conditions i * per ... i * per + per - 1
+    weights = np.repeat(weights, per, axis=0)
+    points = None if points is None else np.tile(points, (m, 1, 1))
+    velocities = None if velocities is None else np.tile(velocities, (m, 1))
+    if run_config.optimize.compiled:
+        record = compiled_for(config_toml, variant, nthread).run(
+            weights, course_points=points, start_velocity_m_s=velocities)
         h = fitness_for(config_toml, variant).flight_fitness(record)
     else:
         record, h = fly_weights(config_toml, weights, variant, nthread,
-                                sink=simulation.DISCARD, course_points=points)
-    per = len(weights) // m
+                                sink=simulation.DISCARD, course_points=points,
+                                start_velocity_m_s=velocities)
     return Evaluation(fitness=h.reshape(m, per).mean(axis=1),
                       steps=record.steps.reshape(m, per).sum(axis=1),
                       final_x_m=record.final_com_m[::per, 0].copy(),

@@ -386,6 +386,18 @@ class Flights:
         qvel[dof] = self.curve.rate(0.0)
         return qvel
 
+    def start_qvel(self, n: int, start_velocity_m_s: np.ndarray | None = None) -> np.ndarray:
+        """(n, nv) qvel at the start of n flights, each with its own initial
+        velocity of the body (start_velocity_m_s, (n, 3) m/s) if given."""
+        qvel = np.repeat(self._qvel0[None], n, axis=0)
+        if start_velocity_m_s is not None:
+            start_velocity_m_s = np.asarray(start_velocity_m_s, dtype=float)
+            if start_velocity_m_s.shape != (n, 3):
+                raise SimulationError(f"start_velocity_m_s must be ({n}, 3), one velocity per"
+                                      f" flight, got {start_velocity_m_s.shape}")
+            qvel[:, 0:3] = start_velocity_m_s
+        return qvel
+
     def _com(self, qpos: np.ndarray) -> np.ndarray:
         return qpos[..., 0:3] + _rotate(qpos[..., 3:7], self._body_ipos)
 
@@ -436,7 +448,8 @@ class Flights:
     def run(self, n: int, controller: controllers.Controller | None = None,
             progress: Callable[[int, int], None] | None = None,
             score: StepScore | None = None, sink: SampleSink | None = None,
-            power: bool = False, course_points: np.ndarray | None = None) -> FlightRecord:
+            power: bool = False, course_points: np.ndarray | None = None,
+            start_velocity_m_s: np.ndarray | None = None) -> FlightRecord:
         """Run n flights from the same start; returns their record.
 
         Args:
@@ -453,6 +466,9 @@ class Flights:
             flight (record.positive_work_j, net_work_j; servo_power).
           course_points: (n, K, 3) a course for each flight, m, instead of the
             Flights' course's points (which it needs, for its radius).
+          start_velocity_m_s: (n, 3) each flight's initial velocity of the body
+            (world frame, m/s) instead of params.initial_velocity_m_s; the pose
+            and the wings' start stay the same.
 
         Raises:
           SimulationError: the samples kept in memory would not fit in it, or a
@@ -472,8 +488,9 @@ class Flights:
 
         sim = mjbatch.Batch(model, nsim=n, nthread=self.nthread)
         sim.reset()
+        qvel0 = self.start_qvel(n, start_velocity_m_s)
         sim.bind("qpos")[:] = self._qpos0
-        sim.bind("qvel")[:] = self._qvel0
+        sim.bind("qvel")[:] = qvel0
         sim.forward()
 
         window = p.nsample if sink is None else min(
@@ -484,7 +501,7 @@ class Flights:
         progress_ = (course_.Progress(n, self.course, course_points)
                      if self.course is not None else None)
         raw.course = progress_
-        raw.store(np.arange(n), 0, self._qpos0, self._qvel0,
+        raw.store(np.arange(n), 0, self._qpos0, qvel0,
                   sim.bind("qfrc_passive")[:, 0:3], 0.0, _UNMODULATED)
         raw.final_qpos[:] = self._qpos0
         com0 = self._com0
@@ -496,7 +513,7 @@ class Flights:
         observes_velocity = getattr(controller, "observes_velocity", False)
         state = np.broadcast_to(self._qpos0, (n, model.nq))  # qpos of the active flights
         # and their qvel, for a controller that observes velocities
-        velocity = np.broadcast_to(self._qvel0, (n, model.nv)) if observes_velocity else None
+        velocity = qvel0 if observes_velocity else None
         altitude = np.zeros(n)  # their centre-of-mass height above the start
         warnings = sim.warning[:, :, 1]
         step = 0

@@ -21,6 +21,7 @@ tasks existed.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,7 +29,7 @@ import numpy as np
 from papilio import controllers, course, wind
 
 if TYPE_CHECKING:
-    from papilio import config
+    from papilio import config, simulation
 
 
 class TaskError(ValueError):
@@ -97,6 +98,20 @@ class TaskParams:
     instead of targets_m alone; 0: targets_m. A flight or a replay flies targets_m."""
     course_seed: int = 0
     """The seed of those random courses."""
+    training_starts: int = 0
+    """An optimisation scores each candidate by its mean H over this many
+    starts, each with the initial velocity flight.initial_velocity_m_s plus a
+    random offset along x (forward) and z (up) drawn uniformly within
+    start_spread_m_s (seed start_seed), instead of that start alone; with
+    training_courses, over every course from every start. 0: the start alone.
+    A flight or a replay flies the start alone. For a network that must keep
+    its H when the numerics change: a single flight's H may hang on one
+    trajectory, which any change tips (README, 'Fast mode')."""
+    start_seed: int = 0
+    """The seed of those starts."""
+    start_spread_m_s: float = 0.1
+    """Half-width of the uniform offsets of those starts' velocity, m/s.
+    Assumption: 0.1 m/s, 7 % of the cruise study's 1.5 m/s."""
 
     def validate(self) -> None:
         if self.name not in NAMES:
@@ -109,10 +124,13 @@ class TaskParams:
         elif self.targets_m or self.training_courses:
             raise TaskError("task.targets_m and task.training_courses belong to the waypoints"
                             f" task, not {self.name!r}")
-        for key in ("training_courses", "course_seed"):
+        for key in ("training_courses", "course_seed", "training_starts", "start_seed"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise TaskError(f"task.{key} must be an integer >= 0, got {value!r}")
+        if not (math.isfinite(self.start_spread_m_s) and self.start_spread_m_s > 0):
+            raise TaskError("task.start_spread_m_s must be a finite number > 0 (m/s), got"
+                            f" {self.start_spread_m_s!r}")
 
     @property
     def course(self) -> course.Course:
@@ -130,6 +148,31 @@ class TaskParams:
         if not (self.flies_course and self.training_courses):
             return None
         return course.draws(self.course_seed, self.training_courses, len(self.targets_m))
+
+    def training_velocities(self, flight: "simulation.FlightParams") -> np.ndarray | None:
+        """(training_starts, 3) the initial velocities an optimisation scores
+        candidates from, m/s; None to score them from the flight's own start."""
+        if not self.training_starts:
+            return None
+        rng = np.random.default_rng(self.start_seed)
+        offsets = rng.uniform(-self.start_spread_m_s, self.start_spread_m_s,
+                              (self.training_starts, 2))
+        velocities = np.repeat(np.array(flight.initial_velocity_m_s, dtype=float)[None],
+                               self.training_starts, axis=0)
+        velocities[:, [0, 2]] += offsets
+        return velocities
+
+    def training_conditions(self, flight: "simulation.FlightParams"
+                            ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The N conditions an optimisation scores each candidate on, as
+        (courses (N, K, 3) m or None, start velocities (N, 3) m/s or None):
+        every training course from every training start, or either alone;
+        (None, None) for the run's own course and start."""
+        points, velocities = self.training_points(), self.training_velocities(flight)
+        if points is not None and velocities is not None:
+            return (np.repeat(points, len(velocities), axis=0),
+                    np.tile(velocities, (len(points), 1)))
+        return points, velocities
 
 
 def check(run_config: "config.RunConfig") -> None:

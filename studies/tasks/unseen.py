@@ -3,7 +3,8 @@
 Flies an optimize run's best network over COURSES random courses drawn from
 another seed than its training courses (papilio.course.draws), on the compiled
 path with the run's own settings and, as a check of how much the result
-depends on rounding, on the Python path; a course counts as done when all its
+depends on the numerics, on the Python path (the same flight to rounding) and
+on the compiled path at the paper's dt (the run's servos); a course counts as done when all its
 points are passed, each within the task's radius. The miss distance of a course
 is the closest approach to the first point it did not pass (0 when done).
 
@@ -13,12 +14,14 @@ is the closest approach to the first point it did not pass (0 when done).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import pathlib
 
 import numpy as np
 
-from papilio import config, controllers, course, evaluation, experiments, optimization, simulation
+from papilio import (config, controllers, course, evaluation, experiments, fitness, optimization,
+                     simulation)
 
 
 def fly(run_dir: pathlib.Path, seed: int, count: int) -> dict:
@@ -31,6 +34,8 @@ def fly(run_dir: pathlib.Path, seed: int, count: int) -> dict:
         raise SystemExit(f"seed {seed} draws the run's own training courses: choose another")
     points = course.draws(seed, count, len(run_config.task.targets_m))
     toml = config.dumps(run_config)
+    paper_dt = config.dumps(dataclasses.replace(run_config, flight=dataclasses.replace(
+        run_config.flight, dt_s=fitness.PAPER_DT_S)))
     rows = np.repeat(weights[None], count, axis=0)
     score = evaluation.fitness_for(toml, "waypoints")
     result = {"run": str(run_dir), "seed": seed, "courses": count}
@@ -42,6 +47,8 @@ def fly(run_dir: pathlib.Path, seed: int, count: int) -> dict:
         "python": lambda: flights.run(count, controllers.make(
             run_config.controller, rows, butterfly.butterfly.feather_range_rad),
             sink=simulation.DISCARD, course_points=points),
+        "paper_dt": lambda: evaluation.compiled_for(paper_dt, "waypoints", 0).run(
+            rows, course_points=points),
     }
     for name, run in paths.items():
         record = run()

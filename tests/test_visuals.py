@@ -363,6 +363,24 @@ def test_a_course_is_drawn_in_the_video_and_turns_green_when_passed(course_run, 
     assert _coloured(last, "orange") > 200  # the second, not
 
 
+def test_a_flight_that_ends_on_its_last_point_ends_its_video_there(tmp_path):
+    targets = tmp_path / "course.csv"
+    targets.write_text("x,y,z\n0.3,0,0\n")
+    run = tmp_path / "run"
+    assert cli.main(["fly", "--preset", "swallowtail", "--task", "waypoints", "--targets",
+                     str(targets), "--out", str(run), "--duration", "0.4", "--quiet"]) == 0
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["terminated"] == "course_complete"
+    from papilio import replay
+    flight = replay.load(run)  # passed after the last sample: shown passed at it
+    assert flight.reached_s[0] > flight.duration_s == flight.shown_reached_s[0]
+    out = tmp_path / "course.mp4"
+    assert cli.main(["render", str(run), "--out", str(out), "--quiet", "--width", "320",
+                     "--height", "240", "--camera", "wide", "--no-trail", "--fps", "7"]) == 0
+    last = [frame for frame in imageio.get_reader(str(out))][-1]
+    assert _coloured(last, "green") > 200 and _coloured(last, "orange") < 50
+
+
 def test_the_viewer_draws_each_courses_points(course_run, run_dir, tmp_path):
     from papilio import viewer
     files = viewer.site([course_run, run_dir])

@@ -51,6 +51,15 @@ class Flight:
     def duration_s(self) -> float:
         return float(self.time_s[-1])
 
+    @property
+    def shown_reached_s(self) -> np.ndarray | None:
+        """(K,) when a replay shows each point passed, s: its pass time, or the
+        last sample's where the pass falls after it (a flight ends on the step
+        it passes its last point, between samples); NaN: not passed."""
+        if self.reached_s is None:
+            return None
+        return np.minimum(self.reached_s, self.duration_s)  # NaN stays NaN
+
     def sample(self, time_s: float) -> np.ndarray:
         """qpos at the sample nearest to time_s (clamped to the flight), (nq,)."""
         index = int(np.clip(np.rint(time_s / (self.time_s[1] - self.time_s[0])), 0,

@@ -70,6 +70,7 @@ def render_mp4(run_dirs: list[pathlib.Path], out: pathlib.Path, width: int = 640
     duration = max(flight.duration_s for flight in flights)
     nframe = max(1, int(round(duration * slowmo * fps)) + 1)
     times = np.arange(nframe) / (fps * slowmo)  # flight time shown by each frame, s
+    times[-1] = duration  # the last frame shows the last sample
     tracks = [flight.com_track(flight.time_s) + flight.offset(i, spacing_m)
               for i, flight in enumerate(flights)]
     wingspan = framing.wingspan_m(flights[0].butterfly.butterfly)
@@ -160,7 +161,7 @@ def _draw_targets(scene: mujoco.MjvScene, flight: replay.Flight, shift: np.ndarr
     for k, point in enumerate(flight.targets_m):
         if scene.ngeom >= scene.maxgeom:
             return
-        passed = flight.reached_s is not None and flight.reached_s[k] <= time_s
+        passed = flight.reached_s is not None and flight.shown_reached_s[k] <= time_s
         geom = scene.geoms[scene.ngeom]
         mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE,
                             np.full(3, flight.target_radius_m), point + shift,

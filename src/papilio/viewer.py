@@ -55,7 +55,8 @@ def site(run_dirs: list[pathlib.Path], spacing_m: float = 0.3) -> dict[str, byte
             entry["targets"] = np.round(gltf.y_up(points), 5).tolist()
             entry["target_radius_m"] = flight.target_radius_m
             entry["reached_s"] = (None if flight.reached_s is None else
-                                  [None if np.isnan(t) else float(t) for t in flight.reached_s])
+                                  [None if np.isnan(t) else float(t)
+                                   for t in flight.shown_reached_s])
         runs.append(entry)
     files["/api/runs"] = json.dumps(runs).encode()
     files["/api/camera"] = json.dumps(_camera(flights[0])).encode()

@@ -125,3 +125,14 @@ def test_the_task_studies_scripts_read_their_runs(tmp_path):
     _load_task_study("figures").gust_figure([gust], tmp_path)
     assert (tmp_path / "waypoints.png").stat().st_size > 1000
     assert (tmp_path / "gust.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("path", sorted(STUDIES.rglob("*.toml")),
+                         ids=lambda path: str(path.relative_to(STUDIES)))
+def test_every_study_config_loads(path):
+    # a study's config (or sweep spec) that no longer fits papilio fails here
+    if "[sweep]" in path.read_text():
+        from papilio import sweep
+        sweep.load_spec(path)
+    else:
+        config.load(path)

@@ -127,6 +127,21 @@ def test_the_task_studies_scripts_read_their_runs(tmp_path):
     assert (tmp_path / "gust.png").stat().st_size > 1000
 
 
+def test_a_mirrored_waypoints_network_flies_the_gust_course(tmp_path):
+    from papilio import cli
+    run = tmp_path / "mirror"
+    assert cli.main(["optimize", "--fast", "--config",
+                     str(STUDIES / "tasks" / "generalise_mirror.toml"), "--duration", "0.2",
+                     "--particles", "2", "--iterations", "1", "--out", str(run), "--quiet"]) == 0
+    gust = tmp_path / "gust_course"
+    assert cli.main(["fly", "--fast", "--weights", str(run), "--config",
+                     str(STUDIES / "tasks" / "gust_course.toml"), "--duration", "1.2",
+                     "--out", str(gust), "--quiet"]) == 0
+    deviation = _load_task_study("deviation").deviation(gust)
+    assert deviation["gust"] == "1-cos" and deviation["gust_velocity_m_s"] == [0.0, 0.5, 0.0]
+    assert deviation["flown_s"] > 0
+
+
 @pytest.mark.parametrize("path", sorted(STUDIES.rglob("*.toml")),
                          ids=lambda path: str(path.relative_to(STUDIES)))
 def test_every_study_config_loads(path):

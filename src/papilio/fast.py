@@ -31,6 +31,8 @@ study's fast run keeps 1 % of its H at the paper's dt). That is the
 optimiser's doing, not the step's: a network refined at the paper's dt
 (studies/cruise/refine.toml) falls off its own cliff at a quarter of it
 (README "Fast mode"), so check a network at a smaller step before trusting it.
+Scoring a candidate over several flights (task.training_starts, task.training_courses)
+helps: some such runs keep 98 % of their H at the paper's dt, though not all.
 """
 
 from __future__ import annotations

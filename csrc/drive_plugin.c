@@ -89,7 +89,7 @@
 //   mirror           false or true (mlp, shared outputs): the outputs set the
 //                    left wing; the right wing's come from a second pass on
 //                    the state's mirror image (roll, roll_rate, yaw_rate and
-//                    target_left negated)                      default false
+//                    target_left negated, flap the right wing's)  default false
 //   offset_range     "low high" of flap_offset, rad          default "-0.349 0.349"
 //   amplitude_range  "low high" of flap_amplitude            default "0.7 1.1"
 //   weights          the network's weights (layer by layer: matrix row-major, biases)
@@ -903,7 +903,9 @@ static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtN
         int kind = drive->input[i];
         double sign = pass && (kind == IN_ROLL || kind == IN_ROLL_RATE || kind == IN_YAW_RATE ||
                                kind == IN_TARGET_LEFT) ? -1.0 : 1.0;
-        in[i] = sign * value[kind] / drive->scale[kind];
+        // the mirror image's flap angle is the right wing's
+        double v = pass && kind == IN_FLAP ? qpos[drive->act_qpos[1]] : value[kind];
+        in[i] = sign * v / drive->scale[kind];
       }
       const double* last = run_network(drive, state + STATE_WEIGHTS);
       for (int o = 0; o < drive->noutput; o++) {

@@ -54,7 +54,7 @@ def replay(run_dir: pathlib.Path) -> dict:
                                       start_velocity_m_s=velocities)
         h = float(np.mean(h))
         result[label] = {"H": h, "ratio": h / best}
-        print(f"{run_dir}: {label:28s} H {h:.6g} ({h / best:.3f} of the best)")
+        print(f"{run_dir}: {label:30s} H {h:.6g} ({h / best:.3f} of the best)")
     return result
 
 

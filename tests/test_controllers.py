@@ -429,19 +429,23 @@ def test_per_side_outputs_set_each_wing_and_leave_the_rest_nominal():
 def test_a_mirrored_mlp_gives_the_right_wing_the_left_wings_command_in_the_mirror_image():
     mirrored = controllers.ControllerParams(
         kind="mlp", hidden=(4,), mirror=True,
-        inputs=("pitch", "roll", "yaw_rate", "flap_state", "roll_rate"),
+        inputs=("pitch", "roll", "yaw_rate", "flap", "flap_state", "roll_rate"),
         outputs=("feathering", "flap_offset", "flap_amplitude"))
-    assert mirrored.per_side and mirrored.nweight == 5 * 4 + 4 + 4 * 3 + 3
+    assert mirrored.per_side and mirrored.nweight == 6 * 4 + 4 + 4 * 3 + 3
     rng = np.random.default_rng(8)
     obs = dataclasses.replace(observation(40, rng), roll_rad=rng.uniform(-1, 1, 40),
                               yaw_rate_rad_s=rng.uniform(-10, 10, 40),
-                              roll_rate_rad_s=rng.uniform(-30, 30, 40))
+                              roll_rate_rad_s=rng.uniform(-30, 30, 40),
+                              flap_right_rad=rng.uniform(-1, 1, 40))
     network = controllers.MLPController(mirrored, rng.normal(0, 1, (40, mirrored.nweight)),
                                         FEATHER)
     command = network(obs)
+    # the mirror image: lateral inputs negated, the wings' flap angles swapped
     flipped = network(dataclasses.replace(obs, roll_rad=-obs.roll_rad,
                                           yaw_rate_rad_s=-obs.yaw_rate_rad_s,
-                                          roll_rate_rad_s=-obs.roll_rate_rad_s))
+                                          roll_rate_rad_s=-obs.roll_rate_rad_s,
+                                          flap_rad=obs.flap_right_rad,
+                                          flap_right_rad=obs.flap_rad))
     for field in ("feathering_rad", "flap_offset_rad", "flap_amplitude"):
         value, mirror = getattr(command, field), getattr(flipped, field)
         assert value.shape == (40, 2)
@@ -449,7 +453,8 @@ def test_a_mirrored_mlp_gives_the_right_wing_the_left_wings_command_in_the_mirro
         assert np.all(value[:, 0] != value[:, 1])  # a rolled, yawing state: the sides differ
     level = network(dataclasses.replace(obs, roll_rad=0 * obs.roll_rad,
                                         yaw_rate_rad_s=0 * obs.yaw_rate_rad_s,
-                                        roll_rate_rad_s=0 * obs.roll_rate_rad_s))
+                                        roll_rate_rad_s=0 * obs.roll_rate_rad_s,
+                                        flap_right_rad=obs.flap_rad))
     np.testing.assert_array_equal(level.feathering_rad[:, 0], level.feathering_rad[:, 1])
 
 
@@ -463,6 +468,11 @@ def test_a_task_gives_a_mirrored_network_the_shared_outputs():
     with pytest.raises(config.ConfigError, match="controller.mirror applies to"
                                                  " controller.kind = 'mlp'"):
         config.from_dict({"controller": {"mirror": True}})
+    # inputs or outputs given without kind = 'mlp' are not silently replaced by the task's
+    with pytest.raises(config.ConfigError, match="controller.outputs applies to"
+                                                 " controller.kind = 'mlp': set kind"):
+        config.from_dict({"task": {"name": "waypoints", "targets_m": [[0.5, 0.0, 0.0]]},
+                          "controller": {"mirror": True, "outputs": ["feathering_left"]}})
 
 
 @pytest.mark.parametrize("outputs", [("feathering", "feathering_left"),

@@ -138,13 +138,13 @@ def _per_side():
     return run_config, weights
 
 
-def _mirrored():
+def _mirrored(flap=True):
     """A swallowtail whose mlp sets each wing from its own pass, the right one on
-    the mirror image of the state."""
+    the mirror image of the state (which sees the right wing's flap angle)."""
     run_config = config.from_dict({"preset": "swallowtail", "controller": {
         "kind": "mlp", "hidden": [6], "mirror": True,
         "inputs": ["pitch", "roll", "altitude", "roll_rate", "yaw_rate", "pitch_rate",
-                   "flap_state"],
+                   "flap_state"] + (["flap"] if flap else []),
         "outputs": ["feathering", "flap_offset", "flap_amplitude"]}})
     weights = np.random.default_rng(6).normal(0, 0.5, run_config.controller.nweight)
     return run_config, weights
@@ -168,6 +168,7 @@ def test_network_outputs_match_the_controller_on_the_same_state(network):
         qpos[3:7] /= np.linalg.norm(qpos[3:7])
         qpos[2] += rng.uniform(-0.2, 0.2)
         qvel[:6] = rng.normal(size=6)
+        qpos[butterfly.flap_qpos] += rng.uniform(-0.2, 0.2, 2)  # the wings apart
         step = 12 * (trial + 1)  # a control step
         data.qpos[:], data.qvel[:], data.time = qpos, qvel, step * run_config.flight.dt_s
         row = data.plugin_state[state]
@@ -183,6 +184,7 @@ def test_network_outputs_match_the_controller_on_the_same_state(network):
             time_s=step * run_config.flight.dt_s, flight=np.array([0]),
             pitch_rad=simulation.body_pitch(qpos[None, 3:7]), altitude_m=np.array([altitude]),
             flap_rad=qpos[None, butterfly.flap_qpos[0]],
+            flap_right_rad=qpos[None, butterfly.flap_qpos[1]],
             flap_state=np.array([float(curve.state(step * run_config.flight.dt_s))]),
             forward_velocity_m_s=forward, vertical_velocity_m_s=vertical,
             pitch_rate_rad_s=-qvel[None, 4], roll_rad=simulation.body_roll(qpos[None, 3:7]),
@@ -212,7 +214,9 @@ def test_a_per_side_network_flies_as_on_the_python_path():
 
 
 def test_a_mirrored_network_flies_as_on_the_python_path_and_keeps_the_flight_symmetric():
-    run_config, weights = _mirrored()
+    # without the flap input: with it, this random network's lateral feedback grows the
+    # two paths' rounding (1e-14 m at 0.02 s) to 5e-5 m by 0.3 s
+    run_config, weights = _mirrored(flap=False)
     run_config = dataclasses.replace(run_config, flight=dataclasses.replace(
         run_config.flight, duration_s=0.3))
     python, compiled = _python_and_compiled(run_config, weights[None], "cruise")

@@ -35,6 +35,9 @@ class Observation:
     """(n,) flapping angle of the left wing, rad (the right one mirrors it)."""
     flap_state: np.ndarray
     """(n,) +1 while the wings go up, -1 while they go down."""
+    flap_right_rad: np.ndarray | None = None
+    """(n,) flapping angle of the right wing, rad, as flap_rad (equal to it while
+    both wings beat alike); what a mirrored network's right-wing pass sees as flap."""
     forward_velocity_m_s: np.ndarray | None = None
     """(n,) body centre-of-mass velocity along x (forward), m/s; None unless the
     controller observes velocities."""
@@ -194,12 +197,15 @@ class Input:
     lateral: bool = False
     """True where the input changes sign in the left-right mirror image of the
     flight (roll, its rate, the yaw rate, the target's left component)."""
+    mirrored_field: str | None = None
+    """The Observation field that the mirror image reads instead (the right
+    wing's flap angle for the left one's); None: the same field."""
 
 
 INPUTS: dict[str, Input] = {
     "pitch": Input("pitch_rad", math.pi / 2),
     "altitude": Input("altitude_m", 0.1),  # twice the cruise fitness's tolerance
-    "flap": Input("flap_rad", math.pi / 2),
+    "flap": Input("flap_rad", math.pi / 2, mirrored_field="flap_right_rad"),
     "flap_state": Input("flap_state", 1.0),
     "forward_velocity": Input("forward_velocity_m_s", 2.0, velocity=True),
     "vertical_velocity": Input("vertical_velocity_m_s", 1.0, velocity=True),
@@ -243,7 +249,8 @@ class ControllerParams:
     mirror: bool = False
     """True: a left-right symmetric controller. The outputs (shared names only)
     set the left wing; the right wing's come from the same network on the
-    flight's mirror image, its lateral inputs (Input.lateral) negated. Turning
+    flight's mirror image: its lateral inputs (Input.lateral) negated, the
+    right wing's flap angle for flap (Input.mirrored_field). Turning
     left and turning right are then one skill, and a symmetric state gets a
     symmetric stroke. Assumption (papilio's): the butterfly is symmetric."""
     flap_offset_range_rad: tuple[float, float] = (-20 * _DEG, 20 * _DEG)
@@ -402,8 +409,10 @@ class MLPController:
         signal = np.stack([getattr(observation, item.field) / item.scale
                            for item in self._inputs], axis=-1)
         if self.params.mirror:  # the left wing's pass, then the right's on the mirror image
-            signs = np.array([-1.0 if item.lateral else 1.0 for item in self._inputs])
-            signal = np.concatenate([signal, signal * signs])
+            mirrored = np.stack([(-1.0 if item.lateral else 1.0)
+                                 * getattr(observation, item.mirrored_field or item.field)
+                                 / item.scale for item in self._inputs], axis=-1)
+            signal = np.concatenate([signal, mirrored])
             rows = np.concatenate([rows, rows])
         for matrix, bias in self._layers[:-1]:
             signal = np.tanh(np.einsum("nij,nj->ni", matrix[rows], signal) + bias[rows])

@@ -608,6 +608,7 @@ class Flights:
             roll_rad=body_roll(qpos[:, 3:7]),
             altitude_m=altitude,
             flap_rad=qpos[:, self.butterfly.flap_qpos[0]],
+            flap_right_rad=qpos[:, self.butterfly.flap_qpos[1]],
             flap_state=np.full(len(qpos), self._commands.state(step)),
             **rates)
 

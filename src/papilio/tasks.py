@@ -215,6 +215,12 @@ def apply(run_config: "config.RunConfig", name: str,
         task = TASKS[name]
         changes["optimize"] = dataclasses.replace(run_config.optimize, fitness=task.fitness)
         if run_config.controller.kind == "paper":
+            default = controllers.ControllerParams()
+            for key in ("inputs", "outputs"):
+                if getattr(run_config.controller, key) != getattr(default, key):
+                    raise TaskError(
+                        f"controller.{key} applies to controller.kind = 'mlp': set kind ="
+                        f" 'mlp' to choose them, or leave them out for the {name} task's")
             # a mirrored network takes the shared outputs, each then set per wing
             outputs = (controllers.SHARED_OUTPUTS if run_config.controller.mirror
                        else task.outputs)

@@ -46,7 +46,7 @@ def replay(run_dir: pathlib.Path) -> dict:
     result = {"run": str(run_dir), "fitness": variant, "optimiser_best_H": best}
     # None, None: the run's own course, if any, and its own start
     points, velocities = run_config.task.training_conditions(run_config.flight)
-    count = len(points if points is not None else velocities if velocities is not None else [0])
+    count = next((len(c) for c in (points, velocities) if c is not None), 1)
     rows = np.repeat(weights[None], count, axis=0)
     for label, settings_config in settings.items():
         _, h = evaluation.fly_weights(config.dumps(settings_config), rows, variant,

@@ -101,7 +101,7 @@ def evaluate_chunk(config_toml: str, weights: np.ndarray, variant: str,
     run_config = config_for(config_toml)
     points, velocities = run_config.task.training_conditions(run_config.flight)
     m = len(weights)
-    per = len(points if points is not None else velocities if velocities is not None else [0])
+    per = next((len(c) for c in (points, velocities) if c is not None), 1)  # flights each
     # candidate i flies conditions i * per ... i * per + per - 1
     weights = np.repeat(weights, per, axis=0)
     points = None if points is None else np.tile(points, (m, 1, 1))

@@ -211,8 +211,9 @@ INPUTS: dict[str, Input] = {
     "vertical_velocity": Input("vertical_velocity_m_s", 1.0, velocity=True),
     "pitch_rate": Input("pitch_rate_rad_s", 30.0, velocity=True),  # the wingbeat's swing
     "roll": Input("roll_rad", math.pi / 2, lateral=True),
-    "roll_rate": Input("roll_rate_rad_s", 30.0, velocity=True, lateral=True),  # as the pitch rate
-    "yaw_rate": Input("yaw_rate_rad_s", 10.0, velocity=True, lateral=True),  # a turn of 90 deg in 0.16 s
+    # the roll rate scaled as the pitch rate; the yaw rate's scale: a turn of 90 deg in 0.16 s
+    "roll_rate": Input("roll_rate_rad_s", 30.0, velocity=True, lateral=True),
+    "yaw_rate": Input("yaw_rate_rad_s", 10.0, velocity=True, lateral=True),
     "target_forward": Input("target_forward", 1.0, course=True),
     "target_left": Input("target_left", 1.0, course=True, lateral=True),
     "target_up": Input("target_up", 1.0, course=True),
@@ -300,8 +301,8 @@ class ControllerParams:
         sided = [name for name in self.outputs if name not in SHARED_OUTPUTS]
         if self.mirror and sided:
             raise ControllerError(
-                f"controller.mirror = true takes outputs for both wings ({', '.join(SHARED_OUTPUTS)}),"
-                f" each then set per wing; got {sided[0]!r}")
+                "controller.mirror = true takes outputs for both wings"
+                f" ({', '.join(SHARED_OUTPUTS)}), each then set per wing; got {sided[0]!r}")
         low, high = self.flap_offset_range_rad
         if not (-90 * _DEG < low < 0 < high < 90 * _DEG):
             raise ControllerError(
@@ -342,8 +343,9 @@ class ControllerParams:
         shape = "-".join(str(n) for n in self.layer_sizes)
         if self.kind == "paper":
             return f"paper {shape} (feathering)"
+        mirrored = ", mirrored per wing" if self.mirror else ""
         return (f"mlp {shape} (inputs {', '.join(self.inputs)};"
-                f" outputs {', '.join(self.outputs)}{', mirrored per wing' if self.mirror else ''})")
+                f" outputs {', '.join(self.outputs)}{mirrored})")
 
 
 class MLPController:

@@ -44,10 +44,8 @@ def replay(run_dir: pathlib.Path) -> dict:
             run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S / 4)),
     }
     result = {"run": str(run_dir), "fitness": variant, "optimiser_best_H": best}
-    # None, None: the run's own course, if any, and its own start
-    points, velocities = run_config.task.training_conditions(run_config.flight)
-    count = next((len(c) for c in (points, velocities) if c is not None), 1)
-    rows = np.repeat(weights[None], count, axis=0)
+    # without training conditions: the run's own course, if any, and its own start
+    rows, points, velocities, _ = evaluation.training_flights(run_config, weights[None])
     for label, settings_config in settings.items():
         _, h = evaluation.fly_weights(config.dumps(settings_config), rows, variant,
                                       nthread=1, course_points=points,

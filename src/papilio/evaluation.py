@@ -91,6 +91,20 @@ def fly_weights(config_toml: str, weights: np.ndarray, variant: str, nthread: in
     return record, score.flight_fitness(record)
 
 
+def training_flights(run_config: config.RunConfig, weights: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, int]:
+    """The flights that score m weight vectors (rows) on the run's training
+    conditions (tasks.TaskParams.training_conditions): (weights, courses or None,
+    start velocities or None, per), candidate i flying rows i * per ... i * per +
+    per - 1, one per condition (per = 1 without training conditions)."""
+    points, velocities = run_config.task.training_conditions(run_config.flight)
+    m = len(weights)
+    per = next((len(c) for c in (points, velocities) if c is not None), 1)
+    return (np.repeat(weights, per, axis=0),
+            None if points is None else np.tile(points, (m, 1, 1)),
+            None if velocities is None else np.tile(velocities, (m, 1)), per)
+
+
 def evaluate_chunk(config_toml: str, weights: np.ndarray, variant: str,
                    nthread: int) -> Evaluation:
     """Evaluate weight vectors (rows) in one Batch: in the papilio.drive plugin
@@ -99,13 +113,8 @@ def evaluate_chunk(config_toml: str, weights: np.ndarray, variant: str,
     (tasks.TaskParams.training_conditions) and scores its mean H (the first
     one's end and final x stand for it)."""
     run_config = config_for(config_toml)
-    points, velocities = run_config.task.training_conditions(run_config.flight)
     m = len(weights)
-    per = next((len(c) for c in (points, velocities) if c is not None), 1)  # flights each
-    # candidate i flies conditions i * per ... i * per + per - 1
-    weights = np.repeat(weights, per, axis=0)
-    points = None if points is None else np.tile(points, (m, 1, 1))
-    velocities = None if velocities is None else np.tile(velocities, (m, 1))
+    weights, points, velocities, per = training_flights(run_config, weights)
     if run_config.optimize.compiled:
         record = compiled_for(config_toml, variant, nthread).run(
             weights, course_points=points, start_velocity_m_s=velocities)

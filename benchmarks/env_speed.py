@@ -4,7 +4,9 @@ An environment step is one control period (1 ms) of every butterfly, physics
 included (papilio.aero, papilio.drive's external commands, the observation and
 the reward). Times ButterflyVectorEnv(n, "waypoints") stepping random actions,
 at the fast mode's time step and at the paper's, alternating in one process,
-and the bare Batch.rollout of the same simulations for the physics alone:
+and the bare Batch.rollout of the same simulations for the physics alone,
+stepped in calls of 1, 10 and 300 control periods (what the calls cost), and
+MuJoCo's mj_step of the model on one thread (what a step costs):
 
     .venv/bin/python benchmarks/env_speed.py [--envs 256] [--steps 300] [--repeat 3]
 """
@@ -45,6 +47,31 @@ def throughput(vector: env.ButterflyVectorEnv, steps: int, rng: np.random.Genera
     return vector.num_envs * steps / wall, vector.num_envs * steps / physics
 
 
+def physics_by_call(vector: env.ButterflyVectorEnv, steps: int) -> dict[int, float]:
+    """Environment steps per second of the physics alone, stepped k control
+    periods per Batch.rollout call, for k in 1, 10 and steps."""
+    rates = {}
+    for periods in (1, 10, steps):
+        vector.reset(seed=0)
+        start = time.perf_counter()
+        for _ in range(steps // periods):
+            vector.sim.rollout(periods * vector.control_steps, record=())
+        rates[periods] = vector.num_envs * (steps // periods) * periods / (
+            time.perf_counter() - start)
+    return rates
+
+
+def step_cost_us(vector: env.ButterflyVectorEnv, steps: int = 5000) -> float:
+    """One thread's mj_step of the vector env's model from its start, us a step."""
+    data = mujoco.MjData(vector.model)
+    data.qpos[:], data.qvel[:] = vector.flights.initial_qpos(), vector.flights.initial_qvel()
+    mujoco.mj_forward(vector.model, data)
+    start = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(vector.model, data)
+    return (time.perf_counter() - start) / steps * 1e6
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", type=int, default=256)
@@ -56,18 +83,28 @@ def main() -> None:
     vectors = {"fast": env.ButterflyVectorEnv(args.envs, "waypoints", use_fast=True),
                "paper": env.ButterflyVectorEnv(args.envs, "waypoints", use_fast=False)}
     best = {name: (0.0, 0.0) for name in vectors}
+    calls = {name: {} for name in vectors}
+    step_us = {name: float("inf") for name in vectors}
     for _ in range(args.repeat):  # alternating, so that both see the same machine
         for name, vector in vectors.items():
             rates = throughput(vector, args.steps, rng)
             best[name] = tuple(max(a, b) for a, b in zip(best[name], rates))
+            for periods, rate in physics_by_call(vector, args.steps).items():
+                calls[name][periods] = max(calls[name].get(periods, 0.0), rate)
+            step_us[name] = min(step_us[name], step_cost_us(vector))
     figures = {"date": time.strftime("%Y-%m-%d"), "machine": f"{cpu_name()}, {os.cpu_count()} CPUs",
                "mujoco": mujoco.__version__, "envs": args.envs}
     for name, (steps, physics) in best.items():
         dt = vectors[name].run_config.flight.dt_s
         figures[name] = {"dt_s": dt, "env_steps_per_s": steps,
-                         "physics_only_env_steps_per_s": physics}
+                         "physics_only_env_steps_per_s": physics,
+                         "physics_by_periods_per_call": calls[name],
+                         "mj_step_one_thread_us": step_us[name]}
+        by_call = ", ".join(f"{rate:.0f} ({periods} per call)"
+                            for periods, rate in calls[name].items())
         print(f"{name:5s} dt {dt:.3g} s, {args.envs} envs: {steps:9.0f} env steps/s"
-              f" (the physics alone: {physics:9.0f}), best of {args.repeat}")
+              f" (the physics alone: {physics:9.0f}; by call: {by_call}; mj_step on one"
+              f" thread {step_us[name]:.2f} us), best of {args.repeat}")
     if args.json:
         with open(args.json, "w") as file:
             json.dump(figures, file, indent=2)

@@ -92,6 +92,10 @@
 //                    target_left negated, flap the right wing's)  default false
 //   offset_range     "low high" of flap_offset, rad          default "-0.349 0.349"
 //   amplitude_range  "low high" of flap_amplitude            default "0.7 1.1"
+//   stroke_rate      "amplitude offset": the most the stroke's amplitude factor
+//                    (1/s) and offset (rad/s) change per second, each command
+//                    met over as many control periods as it takes
+//                    (papilio.simulation.FlightParams)           default none
 //   weights          the network's weights (layer by layer: matrix row-major, biases)
 //   altitude_limit   m                                               default 0.5
 //   divergence_speed m/s                                             default 100
@@ -165,7 +169,7 @@ static int output_side(int output) { return output < NKIND ? -1 : (output - NKIN
 static const char* kAttributes[] = {
     "keyframes", "frequency", "servo", "body", "flap", "feather", "control_period",
     "network", "layers", "inputs", "scales", "outputs", "mirror", "offset_range",
-    "amplitude_range", "weights", "altitude_limit", "divergence_speed", "fitness",
+    "amplitude_range", "stroke_rate", "weights", "altitude_limit", "divergence_speed", "fitness",
     "level_band", "altitude_tolerance", "course_tolerance", "targets", "target_radius"};
 
 typedef struct {
@@ -192,6 +196,7 @@ typedef struct {
   double low[NOUTPUT_KIND], nominal[NOUTPUT_KIND], high[NOUTPUT_KIND];
   double half[NOUTPUT_KIND], shift[NOUTPUT_KIND], tanh_shift[NOUTPUT_KIND];
   int modulates;
+  double amplitude_step, offset_step;  // the most a and d change per control period
   double scratch[2][MAX_UNITS];
   // termination and sums
   double altitude_limit, divergence_speed, level_band, altitude_tolerance, course_tolerance;
@@ -765,6 +770,15 @@ static Drive* drive_build(const mjModel* m, int instance) {
   }
   drive->control_steps = (int)steps;
   if (read_network(m, instance, drive)) goto fail;
+  double stroke_rate[2] = {INFINITY, INFINITY};
+  if (read_exact(m, instance, "stroke_rate", stroke_rate, 2, 0)) goto fail;
+  if (!(stroke_rate[0] > 0 && stroke_rate[1] > 0)) {
+    mju_warning("papilio.drive: config 'stroke_rate' (amplitude 1/s, offset rad/s) must be"
+                " > 0");
+    goto fail;
+  }
+  drive->amplitude_step = stroke_rate[0] * (drive->control_steps * drive->dt);
+  drive->offset_step = stroke_rate[1] * (drive->control_steps * drive->dt);
 
   drive->altitude_limit = 0.5;
   drive->divergence_speed = 100;
@@ -934,13 +948,18 @@ static void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtN
   for (int side = 0; side < 2; side++) {
     state[STATE_FEATHER + side] = fmin(fmax(feathering[side], drive->feather_low),
                                        drive->feather_high);
-    // the stroke kept inside the flapping joint (papilio.simulation._FlapModulation)
-    double a = fmin(fmax(amplitude[side], 0.0), drive->amplitude_max);
-    double reach = a * drive->half_stroke;
-    double d_ = fmin(fmax(offset[side], drive->flap_low - drive->centre + reach),
-                     drive->flap_high - drive->centre - reach);
+    // the stroke's change limited, then kept inside the flapping joint
+    // (papilio.simulation._FlapModulation.update)
     mjtNum* a_state = state + STATE_AMPLITUDE + 2 * side;
     mjtNum* d_state = state + STATE_OFFSET + 2 * side;
+    double a = fmin(fmax(amplitude[side], a_state[1] - drive->amplitude_step),
+                    a_state[1] + drive->amplitude_step);
+    double d_ = fmin(fmax(offset[side], d_state[1] - drive->offset_step),
+                     d_state[1] + drive->offset_step);
+    a = fmin(fmax(a, 0.0), drive->amplitude_max);
+    double reach = a * drive->half_stroke;
+    d_ = fmin(fmax(d_, drive->flap_low - drive->centre + reach),
+              drive->flap_high - drive->centre - reach);
     a_state[0] = a_state[1];
     a_state[1] = a;
     d_state[0] = d_state[1];

@@ -146,6 +146,36 @@ def test_flights_with_different_offsets_follow_their_own_curves(butterfly, curve
     assert np.abs(record.com_m[0] - record.com_m[1]).max() > 1e-3  # they fly differently
 
 
+def test_the_stroke_rate_limits_spread_a_command_over_control_steps(butterfly, curve):
+    # amplitude 0.8 and offset +5 deg asked from the start: at 10 /s and 100 deg/s the
+    # stroke gets there in 0.02 s and 0.05 s, 0.01 and 0.1 deg per 1 ms control step
+    params = simulation.FlightParams(duration_s=0.08, stroke_amplitude_rate_per_s=10.0,
+                                     stroke_offset_rate_rad_s=math.radians(100.0))
+    record = simulation.Flights(butterfly, curve, params, nthread=1).run(
+        1, Modulator(np.radians([5.0]), [0.8]))
+    amplitude, offset = record.flap_amplitude[0, :, 0], np.degrees(record.flap_offset_rad[0, :, 0])
+    # record_dt = control_dt: sample k is the end of control step k's ramp
+    steps = np.arange(len(amplitude))
+    np.testing.assert_allclose(amplitude, np.maximum(1 - 0.01 * steps, 0.8), atol=1e-12)
+    np.testing.assert_allclose(offset, np.minimum(0.1 * steps, 5.0), atol=1e-9)
+    unlimited = simulation.Flights(butterfly, curve, simulation.FlightParams(duration_s=0.08),
+                                   nthread=1).run(1, Modulator(np.radians([5.0]), [0.8]))
+    assert unlimited.flap_amplitude[0, 1, 0] == pytest.approx(0.8)  # the first step reaches it
+    # the limit ends where the command is met: the flights' strokes then agree
+    np.testing.assert_allclose(record.flap_amplitude[0, 50:], unlimited.flap_amplitude[0, 50:],
+                               atol=1e-12)
+    np.testing.assert_allclose(record.flap_offset_rad[0, 50:], unlimited.flap_offset_rad[0, 50:],
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("key, value", [("stroke_amplitude_rate_per_s", 0),
+                                        ("stroke_offset_rate_deg_s", -100.0),
+                                        ("stroke_offset_rate_deg_s", float("nan"))])
+def test_a_stroke_rate_limit_must_be_positive(key, value):
+    with pytest.raises(config.ConfigError, match=f"flight.{key} must be a number > 0"):
+        config.from_dict({"flight": {key: value}})
+
+
 def test_extreme_modulation_keeps_the_target_inside_the_joint_range(butterfly, curve):
     params = simulation.FlightParams(duration_s=0.05, record_dt_s=simulation.FlightParams().dt_s)
     net = controllers.ControllerParams(kind="mlp", hidden=(4,),

@@ -213,6 +213,22 @@ def test_a_per_side_network_flies_as_on_the_python_path():
     assert abs(python.final_com_m[0, 1]) > 1e-4
 
 
+@pytest.mark.parametrize("amplitude_rate, offset_rate", [(10.0, 7.0), (10.0, np.inf),
+                                                        (np.inf, 7.0)])
+def test_a_stroke_rate_limit_flies_as_on_the_python_path(amplitude_rate, offset_rate):
+    run_config, weights = _per_side()
+    run_config = dataclasses.replace(run_config, flight=dataclasses.replace(
+        run_config.flight, duration_s=0.3, stroke_amplitude_rate_per_s=amplitude_rate,
+        stroke_offset_rate_rad_s=offset_rate))
+    python, compiled = _python_and_compiled(run_config, weights[None], "cruise")
+    assert compiled.terminated == python.terminated
+    np.testing.assert_allclose(compiled.final_com_m, python.final_com_m, atol=1e-9)
+    unlimited, _ = _python_and_compiled(dataclasses.replace(run_config, flight=dataclasses.replace(
+        run_config.flight, stroke_amplitude_rate_per_s=np.inf, stroke_offset_rate_rad_s=np.inf)),
+        weights[None], "cruise")
+    assert np.abs(python.final_com_m - unlimited.final_com_m).max() > 1e-3  # it acts
+
+
 def test_a_mirrored_network_flies_as_on_the_python_path_and_keeps_the_flight_symmetric():
     # without the flap input: with it, this random network's lateral feedback grows the
     # two paths' rounding (1e-14 m at 0.02 s) to 5e-5 m by 0.3 s
@@ -293,6 +309,8 @@ def test_compiled_generations_score_as_the_python_path():
     ("control_period", "1.05e-4", "config 'control_period'"),
     ("fitness", "speed", "config 'fitness' must be one of"),
     ("flap", "flap_left wing", "'wing' is not an actuator on a hinge joint"),
+    ("stroke_rate", "10", "config 'stroke_rate' must hold 2 number"),
+    ("stroke_rate", "10 0", "config 'stroke_rate' .* must be > 0"),
 ])
 def test_a_malformed_config_fails_to_load_naming_the_key(butterfly, curve, key, value,
                                                          message):

@@ -13,12 +13,16 @@ from papilio import cli, config, experiments, fast
 STUDIES = pathlib.Path(__file__).resolve().parents[1] / "studies"
 
 
-def _convergence():
-    spec = importlib.util.spec_from_file_location("convergence", STUDIES / "convergence.py")
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, STUDIES / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("convergence", module)  # its dataclasses look their module up
+    sys.modules.setdefault(name, module)  # its dataclasses look their module up
     spec.loader.exec_module(module)
     return module
+
+
+def _convergence():
+    return _load("convergence")
 
 
 @pytest.mark.parametrize("preset", ["ooe2009", "swallowtail"])
@@ -50,6 +54,18 @@ def test_the_fast_mode_stays_within_its_bounds():
     assert abs(h_fast / h_reference - 1) < fast.BOUNDS["cruise_H_change"]
 
 
+def test_a_stroke_reshaped_in_one_control_step_breaks_the_track_bound_a_rate_limit_keeps():
+    """Amplitude 1.6 from the curve's 1 in the first 1 ms moves the wing 30 deg in
+    that millisecond; the fast mode's track over 0.1 s is then 14 mm from the converged
+    one's (0.3 mm for the unmodulated stroke). Limited to 10 /s (the whole range in a
+    wingbeat), the reshaping spreads over 60 ms and the track is 0.3 mm off again."""
+    study = _load("stroke_rate")
+    gaps = {row["amplitude_rate_per_s"]: row["track_mm_0.1s"]
+            for rate in (np.inf, 10.0) for row in study.errors(1.6, rate, multiples=(3,))}
+    assert gaps[np.inf] > 5 * fast.BOUNDS["track_error_mm_0.1s"]
+    assert gaps[10.0] < fast.BOUNDS["track_error_mm_0.1s"]
+
+
 def test_fly_fast_records_the_fast_settings(tmp_path):
     out = tmp_path / "run"
     assert cli.main(["fly", "--fast", "--duration", "0.05", "--out", str(out), "--quiet"]) == 0
@@ -64,3 +80,30 @@ def test_fast_and_dt_do_not_mix(tmp_path, capsys):
     assert code == 2
     assert "--fast or --dt" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("table, unlimited", [
+    ({}, False),  # the paper's network sets the feathering only
+    ({"controller": {"kind": "mlp"}}, True),
+    ({"controller": {"kind": "mlp"}, "flight": {"stroke_amplitude_rate_per_s": 10.0}}, True),
+    ({"controller": {"kind": "mlp"}, "flight": {"stroke_amplitude_rate_per_s": 10.0,
+                                                "stroke_offset_rate_deg_s": 400.0}}, False),
+    ({"controller": {"kind": "mlp", "outputs": ["feathering_left", "flap_amplitude_left"]},
+      "flight": {"stroke_amplitude_rate_per_s": 10.0}}, False),
+    ({"controller": {"kind": "mlp", "outputs": ["feathering"]}}, False),
+])
+def test_the_fast_mode_tells_a_stroke_reshaped_without_a_limit(table, unlimited):
+    assert fast.unlimited_stroke(config.from_dict(table)) == unlimited
+
+
+def test_fly_fast_warns_of_a_stroke_without_a_rate_limit(tmp_path, capsys):
+    settings = tmp_path / "mlp.toml"
+    settings.write_text('[controller]\nkind = "mlp"\n')
+    assert cli.main(["fly", "--fast", "--config", str(settings), "--duration", "0.01",
+                     "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    assert "reshapes the stroke with no rate limit" in capsys.readouterr().err
+    settings.write_text('[controller]\nkind = "mlp"\n[flight]\nstroke_amplitude_rate_per_s = 10.0'
+                        '\nstroke_offset_rate_deg_s = 400.0\n')
+    assert cli.main(["fly", "--fast", "--config", str(settings), "--duration", "0.01",
+                     "--out", str(tmp_path / "s"), "--quiet"]) == 0
+    assert "rate limit" not in capsys.readouterr().err

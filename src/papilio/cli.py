@@ -108,6 +108,11 @@ def _run_config(args: argparse.Namespace) -> config.RunConfig:
             raise config.ConfigError(f"--fast sets the time step ({fast.FAST_DT_S:.4g} s):"
                                      " give --fast or --dt, not both")
         run_config = fast.apply(run_config)
+        if fast.unlimited_stroke(run_config):
+            print("papilio: warning: the controller reshapes the stroke with no rate limit, and"
+                  " the fast mode's error bounds do not hold for that (README, 'Fast mode'):"
+                  " set [flight] stroke_amplitude_rate_per_s and stroke_offset_rate_deg_s,"
+                  " e.g. 10 and 400", file=sys.stderr)
     return run_config
 
 

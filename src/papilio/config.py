@@ -209,6 +209,8 @@ _SECTIONS: dict[str, dict[str, _Converter]] = {
         "initial_pitch_deg": _degrees("initial_pitch_rad"),
         "initial_velocity_m_s": _plain("initial_velocity_m_s", lambda v: _numbers(v, 3), list),
         "divergence_speed_m_s": _plain("divergence_speed_m_s", _number),
+        "stroke_amplitude_rate_per_s": _plain("stroke_amplitude_rate_per_s", _number),
+        "stroke_offset_rate_deg_s": _degrees("stroke_offset_rate_rad_s"),
     },
     "optimize": {
         "optimizer": _plain("optimizer", _string),

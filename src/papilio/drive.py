@@ -56,6 +56,8 @@ STATUS_REASONS = {0: (simulation.TIME, ""), 1: (simulation.ALTITUDE, ""),
                   4: (simulation.COMPLETE, "")}
 """Termination reason and failure text of each status value (the Python path's)."""
 FITNESS_NAMES = ("none", *fitness.FITNESSES)
+_NO_LIMIT = 1e300
+"""stroke_rate's stand-in for one unlimited rate (the config holds finite numbers)."""
 
 
 class DriveError(ValueError):
@@ -92,6 +94,9 @@ def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve
         "divergence_speed": repr(float(flight.divergence_speed_m_s)),
         "fitness": fitness_name,
     }
+    rates = (flight.stroke_amplitude_rate_per_s, flight.stroke_offset_rate_rad_s)
+    if any(math.isfinite(rate) for rate in rates):
+        config["stroke_rate"] = _numbers([min(rate, _NO_LIMIT) for rate in rates])
     if fitness_name in fitness.VARIANTS:
         config["level_band"] = repr(fitness.Eq5().level_band_m)
     if fitness_name == "cruise":

@@ -25,6 +25,14 @@ resolves; 0.8 % with 3000 rad/s servos); at FAST_DT_S 0.67 %, 0.74 %,
 0.63 mm and 3.1 % on the ooe2009 butterfly. Six times the paper's step
 breaks the force and vacuum bounds (1.4 %, 1.5 %).
 
+The bounds were measured on the curve's own stroke. A controller that reshapes
+the stroke (flap_amplitude, flap_offset) within one control step breaks them:
+amplitude 1.6 asked from the start moves the track 14 mm from the converged
+one in 0.1 s at FAST_DT_S (4.8 mm at the paper's dt). With the stroke's rate
+limited (flight.stroke_amplitude_rate_per_s = 10 /s) the same flight is 0.28 mm
+off, as the unmodulated one (studies/stroke_rate.py); unlimited_stroke() tells
+such a config, and the command line warns of it.
+
 The bounds hold for fixed networks; an optimiser's best network may sit where
 any change of the numerics decides (studies/fast_replay.py: the cruise
 study's fast run keeps 1 % of its H at the paper's dt). That is the
@@ -38,6 +46,7 @@ helps: some such runs keep 98 % of their H at the paper's dt, though not all.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from papilio import config, fitness
 
@@ -54,6 +63,17 @@ BOUNDS = {
     "cruise_H_change": 0.05,
 }
 """The fast mode's error bounds (module docstring)."""
+
+
+def unlimited_stroke(run_config: config.RunConfig) -> bool:
+    """Whether run_config's controller reshapes the stroke with no rate limit on
+    some part it sets, where the fast mode's bounds do not hold (module docstring)."""
+    controller, flight = run_config.controller, run_config.flight
+    if not controller.modulates_flapping:
+        return False
+    sets = {name.split("_left")[0].split("_right")[0] for name in controller.outputs}
+    return (("flap_amplitude" in sets and math.isinf(flight.stroke_amplitude_rate_per_s))
+            or ("flap_offset" in sets and math.isinf(flight.stroke_offset_rate_rad_s)))
 
 
 def apply(run_config: config.RunConfig) -> config.RunConfig:

@@ -121,6 +121,17 @@ class FlightParams:
     """Body velocity at the start, world frame, m/s. Assumption: at rest."""
     divergence_speed_m_s: float = 100.0
     """A body speed above this counts as numerical failure, m/s. Assumption."""
+    stroke_amplitude_rate_per_s: float = math.inf
+    """The most a controller's flapping amplitude factor changes per second, 1/s;
+    inf: each control step may jump to any factor. A command beyond it is met
+    over as many control steps as it takes. Without a limit, a controller's
+    first command reshapes the stroke within one control step (amplitude 1.6
+    from the curve's 1 moves the wing 30 deg in 1 ms), and the flight's track
+    then depends on the time step 50 times more than an unmodulated flight's
+    (README, "Fast mode"). Assumption for studies: 10 /s, the whole 0.6-1.6
+    range in one 10 Hz wingbeat."""
+    stroke_offset_rate_rad_s: float = math.inf
+    """The same for the flapping offset, rad/s (config: stroke_offset_rate_deg_s)."""
 
     def steps(self, interval_s: float, name: str) -> int:
         """interval_s as a whole number of physics steps; raises if it is not one."""
@@ -137,6 +148,14 @@ class FlightParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise SimulationError(f"flight.{name} must be a number > 0, got {value!r}")
+        for name, key, unit, shown in (
+                ("stroke_amplitude_rate_per_s", "stroke_amplitude_rate_per_s", "1/s", 1.0),
+                ("stroke_offset_rate_rad_s", "stroke_offset_rate_deg_s", "deg/s",
+                 180 / math.pi)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
+                raise SimulationError(f"flight.{key} must be a number > 0 ({unit}; inf: no"
+                                      f" limit), got {value * shown!r}")
         if not MIN_DT_S <= self.dt_s <= MAX_DT_S:
             raise SimulationError(f"flight.dt_s must be in [{MIN_DT_S:g}, {MAX_DT_S:g}] s,"
                                   f" got {self.dt_s}")
@@ -508,7 +527,8 @@ class Flights:
         active = np.arange(n)
         feather = np.zeros((n, 2))  # left, right
         modulation = _FlapModulation(n, self.curve, b.butterfly.flap_range_rad,
-                                     self.control_steps, p.dt_s)
+                                     self.control_steps, p.dt_s,
+                                     (p.stroke_amplitude_rate_per_s, p.stroke_offset_rate_rad_s))
         modulated = False  # whether the controller has sent a Command
         observes_velocity = getattr(controller, "observes_velocity", False)
         state = np.broadcast_to(self._qpos0, (n, model.nq))  # qpos of the active flights
@@ -837,8 +857,10 @@ class _FlapModulation:
     the next control step starts (a lag of one control step, 1 ms by default), so
     the target angle is continuous and its rate jumps only at control steps. The
     first step ramps from the curve itself (a = 1, d = 0), the start's state.
-    Clamping: a to [0, a_max], a_max the joint's span over the curve's, then d so
-    that the modulated stroke q_c + d +- a (q_max - q_min) / 2 fits in the joint;
+    Clamping: a and d first to within the rate limits' change per control step
+    of their last values (FlightParams.stroke_*_rate_*), then a to [0, a_max],
+    a_max the joint's span over the curve's, then d so that the modulated stroke
+    q_c + d +- a (q_max - q_min) / 2 fits in the joint (the joint before d's limit);
     the allowed (a, d) form a convex set, so every ramp stays inside it. The
     feed-forward follows the ramp: with a and d linear in time, the target
     q + (a - 1)(q - q_c) + d has the rate a q' + a' (q - q_c) + d' and the
@@ -846,7 +868,8 @@ class _FlapModulation:
     """
 
     def __init__(self, n: int, curve: flapping.FlappingCurve,
-                 joint_range_rad: tuple[float, float], control_steps: int, dt_s: float):
+                 joint_range_rad: tuple[float, float], control_steps: int, dt_s: float,
+                 rate_limits: tuple[float, float] = (math.inf, math.inf)):
         low, high = curve.range_rad
         self.centre = (low + high) / 2
         self._half_stroke = (high - low) / 2
@@ -855,6 +878,9 @@ class _FlapModulation:
         self._amplitude_max = span / (high - low) if high > low else math.inf
         self._control_steps = control_steps
         self._period_s = control_steps * dt_s
+        # the most a and d change in one control step (amplitude factor, rad)
+        self._amplitude_step = rate_limits[0] * self._period_s
+        self._offset_step = rate_limits[1] * self._period_s
         self._amplitude = np.ones((n, 2, 2))  # flight, side (left, right), from / to
         self._offset = np.zeros((n, 2, 2))
 
@@ -862,6 +888,10 @@ class _FlapModulation:
                ) -> None:
         """The controller's new (m, 2) amplitude factors and offsets (rad) of
         flights' left and right wings."""
+        last_a, last_d = self._amplitude[flights, :, 1], self._offset[flights, :, 1]
+        amplitude = np.clip(amplitude, last_a - self._amplitude_step,
+                            last_a + self._amplitude_step)
+        offset_rad = np.clip(offset_rad, last_d - self._offset_step, last_d + self._offset_step)
         amplitude = np.clip(amplitude, 0.0, self._amplitude_max)
         reach = amplitude * self._half_stroke
         low, high = self._joint

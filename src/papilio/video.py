@@ -9,8 +9,8 @@ otherwise follows at 5 %. Either camera stands far enough back that every
 butterfly is inside the frame in every frame. The body's centre-of-mass track
 is drawn as a trail, the points of a flight's course as translucent spheres of
 the pass radius (orange until the flight passes one, then green), and several
-flights can share the scene, each shifted to the side. Rendering needs an offscreen OpenGL: EGL (the default on a headless
-Linux, see papilio/__init__).
+flights can share the scene, each shifted to the side. Rendering needs an
+offscreen OpenGL: EGL (the default on a headless Linux, see papilio/__init__).
 """
 
 from __future__ import annotations

@@ -33,14 +33,14 @@ limited (flight.stroke_amplitude_rate_per_s = 10 /s) the same flight is 0.28 mm
 off, as the unmodulated one (studies/stroke_rate.py); unlimited_stroke() tells
 such a config, and the command line warns of it.
 
-The bounds hold for fixed networks; an optimiser's best network may sit where
-any change of the numerics decides (studies/fast_replay.py: the cruise
-study's fast run keeps 1 % of its H at the paper's dt). That is the
-optimiser's doing, not the step's: a network refined at the paper's dt
-(studies/cruise/refine.toml) falls off its own cliff at a quarter of it
-(README "Fast mode"), so check a network at a smaller step before trusting it.
-Scoring a candidate over several flights (task.training_starts, task.training_courses)
-helps: some such runs keep 98 % of their H at the paper's dt, though not all.
+That is what decided whether an optimisation done in the fast mode keeps its
+H at the paper's dt (studies/fast_replay.py). Without the limit, the cruise
+study's networks, which ask for a reshaped stroke from their first command,
+kept 0.1-99 % of it (most of them under 76 %), scored from one start or
+several; with it (studies/cruise/limited.toml, robust_limited.toml) every run
+measured keeps at least 96 % (README "Fast mode"). Check a network at a
+smaller step before trusting it all the same: a 10 s flight is chaotic, and
+one flight of several may part from its trained path.
 """
 
 from __future__ import annotations

@@ -127,7 +127,7 @@ class FlightParams:
     over as many control steps as it takes. Without a limit, a controller's
     first command reshapes the stroke within one control step (amplitude 1.6
     from the curve's 1 moves the wing 30 deg in 1 ms), and the flight's track
-    then depends on the time step 50 times more than an unmodulated flight's
+    then depends on the time step up to 70 times more than an unmodulated flight's
     (README, "Fast mode"). Assumption for studies: 10 /s, the whole 0.6-1.6
     range in one 10 Hz wingbeat."""
     stroke_offset_rate_rad_s: float = math.inf

@@ -94,8 +94,9 @@
 //   amplitude_range  "low high" of flap_amplitude            default "0.7 1.1"
 //   stroke_rate      "amplitude offset": the most the stroke's amplitude factor
 //                    (1/s) and offset (rad/s) change per second, each command
-//                    met over as many control periods as it takes
-//                    (papilio.simulation.FlightParams)           default none
+//                    met over as many control periods as it takes; the joint's
+//                    range comes first (papilio.simulation.FlightParams)
+//                                                                default none
 //   weights          the network's weights (layer by layer: matrix row-major, biases)
 //   altitude_limit   m                                               default 0.5
 //   divergence_speed m/s                                             default 100

@@ -85,8 +85,10 @@ def main() -> None:
                       f" track {row['track_mm_0.1s']:.2f} mm (0.1 s),"
                       f" {row['track_mm_0.3s']:.1f} mm (0.3 s),"
                       f" pitch {row['pitch_deg_0.1s']:.2f} deg (0.1 s)", flush=True)
-    if args.json:
-        args.json.write_text(json.dumps(rows, indent=1))
+    if args.json:  # an unlimited rate as null: JSON has no infinity
+        args.json.write_text(json.dumps(
+            [{**row, "amplitude_rate_per_s": None if np.isinf(row["amplitude_rate_per_s"])
+              else row["amplitude_rate_per_s"]} for row in rows], indent=1))
 
 
 if __name__ == "__main__":

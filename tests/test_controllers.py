@@ -148,7 +148,7 @@ def test_flights_with_different_offsets_follow_their_own_curves(butterfly, curve
 
 def test_the_stroke_rate_limits_spread_a_command_over_control_steps(butterfly, curve):
     # amplitude 0.8 and offset +5 deg asked from the start: at 10 /s and 100 deg/s the
-    # stroke gets there in 0.02 s and 0.05 s, 0.01 and 0.1 deg per 1 ms control step
+    # stroke gets there in 0.02 s and 0.05 s, by 0.01 and 0.1 deg per 1 ms control step
     params = simulation.FlightParams(duration_s=0.08, stroke_amplitude_rate_per_s=10.0,
                                      stroke_offset_rate_rad_s=math.radians(100.0))
     record = simulation.Flights(butterfly, curve, params, nthread=1).run(

@@ -229,6 +229,36 @@ def test_a_stroke_rate_limit_flies_as_on_the_python_path(amplitude_rate, offset_
     assert np.abs(python.final_com_m - unlimited.final_com_m).max() > 1e-3  # it acts
 
 
+def test_a_stroke_rate_limit_meets_the_joint_as_on_the_python_path(butterfly):
+    # amplitudes to 2.5 and offsets to +-40 deg: the joint's range and a_max bind, after
+    # the rate limits, on both paths alike
+    run_config, weights = _per_side()
+    run_config = dataclasses.replace(
+        run_config, controller=dataclasses.replace(
+            run_config.controller, flap_amplitude_range=(0.3, 2.5),
+            flap_offset_range_rad=(-np.radians(40.0), np.radians(40.0))),
+        flight=dataclasses.replace(run_config.flight, duration_s=0.15,
+                                   stroke_amplitude_rate_per_s=20.0,
+                                   stroke_offset_rate_rad_s=np.radians(600.0)))
+    weights = 20 * weights  # outputs at their ranges' ends
+    python, compiled = _python_and_compiled(run_config, weights[None], "cruise")
+    np.testing.assert_allclose(compiled.final_com_m, python.final_com_m, atol=1e-9)
+    b, curve = experiments.build(run_config)
+    record = simulation.Flights(b, curve, run_config.flight, nthread=1).run(
+        1, controllers.make(run_config.controller, weights[None], b.butterfly.feather_range_rad))
+    low, high = b.butterfly.flap_range_rad
+    a_max = (high - low) / (curve.range_rad[1] - curve.range_rad[0])
+    assert np.nanmax(record.flap_amplitude) == pytest.approx(a_max, rel=1e-12)  # a_max binds
+    # a stroke of a_max fits the joint with one offset only: the joint sets it, moving the
+    # offset by more than its rate limit allows (the joint's range comes first)
+    amplitude, offset = record.flap_amplitude[0, 1:], record.flap_offset_rad[0, 1:]
+    full = np.isclose(amplitude, a_max, rtol=1e-12, atol=0)
+    assert full.any()
+    np.testing.assert_allclose(offset[full], (low + high) / 2 - sum(curve.range_rad) / 2,
+                               atol=1e-12)
+    assert np.abs(np.diff(offset, axis=0)).max() > np.radians(600.0) * 1e-3 * 1.01
+
+
 def test_a_mirrored_network_flies_as_on_the_python_path_and_keeps_the_flight_symmetric():
     # without the flap input: with it, this random network's lateral feedback grows the
     # two paths' rounding (1e-14 m at 0.02 s) to 5e-5 m by 0.3 s

@@ -107,3 +107,11 @@ def test_fly_fast_warns_of_a_stroke_without_a_rate_limit(tmp_path, capsys):
     assert cli.main(["fly", "--fast", "--config", str(settings), "--duration", "0.01",
                      "--out", str(tmp_path / "s"), "--quiet"]) == 0
     assert "rate limit" not in capsys.readouterr().err
+
+
+def test_optimize_fast_warns_of_a_controller_given_on_the_command_line(tmp_path, capsys):
+    # --controller mlp is applied after the config: the warning sees the final network
+    assert cli.main(["optimize", "--fast", "--controller", "mlp", "--fitness", "cruise",
+                     "--optimizer", "cmaes", "--particles", "2", "--iterations", "1",
+                     "--duration", "0.01", "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    assert "reshapes the stroke with no rate limit" in capsys.readouterr().err

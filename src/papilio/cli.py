@@ -108,12 +108,16 @@ def _run_config(args: argparse.Namespace) -> config.RunConfig:
             raise config.ConfigError(f"--fast sets the time step ({fast.FAST_DT_S:.4g} s):"
                                      " give --fast or --dt, not both")
         run_config = fast.apply(run_config)
-        if fast.unlimited_stroke(run_config):
-            print("papilio: warning: the controller reshapes the stroke with no rate limit, and"
-                  " the fast mode's error bounds do not hold for that (README, 'Fast mode'):"
-                  " set [flight] stroke_amplitude_rate_per_s and stroke_offset_rate_deg_s,"
-                  " e.g. 10 and 400", file=sys.stderr)
     return run_config
+
+
+def _warn_of_fast_mode_limits(args: argparse.Namespace, run_config: config.RunConfig) -> None:
+    """Where --fast runs a controller that reshapes the stroke without a rate limit."""
+    if getattr(args, "fast", False) and fast.unlimited_stroke(run_config):
+        print("papilio: warning: the controller reshapes the stroke with no rate limit, and"
+              " the fast mode's error bounds do not hold for that (README, 'Fast mode'):"
+              " set [flight] stroke_amplitude_rate_per_s and stroke_offset_rate_deg_s,"
+              " e.g. 10 and 400", file=sys.stderr)
 
 
 class _ProgressBar:
@@ -155,6 +159,7 @@ def _fly(args: argparse.Namespace) -> int:
     weights = None
     _weights_config(args)
     run_config = _run_config(args)
+    _warn_of_fast_mode_limits(args, run_config)
     if args.weights:
         weights = optimization.load_weights(args.weights, run_config.controller)
     progress = None if args.quiet else _ProgressBar()
@@ -190,6 +195,7 @@ def _optimize(args: argparse.Namespace) -> int:
         network = {} if args.controller is None else {"kind": args.controller}
         run_config = config.from_dict({"optimize": changes, "search": search,
                                        "controller": network}, run_config)
+        _warn_of_fast_mode_limits(args, run_config)
         out = args.out
     start = None
     if args.start:  # the weights of a run folder or shipped network, for this network

@@ -11,8 +11,8 @@ The physics is the compiled path's: papilio.aero for the air and
 papilio.drive in its ``external`` mode for the wings, so each env step (one
 control period, 1 ms) writes the action's six commands into the drive's state
 and runs a Batch.rollout of that period; the drive ramps the flapping
-modulation, feeds the servos forward, walks the course and ends a flight as
-the tasks do.
+modulation (within the config's flight.stroke_*_rate limits, if set), feeds
+the servos forward, walks the course and ends a flight as the tasks do.
 
 **Action** ``Box(-1, 1, (6,))``, dimensionless: feathering of the left and
 right wing, flapping offset left and right, amplitude factor left and right,

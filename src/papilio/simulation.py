@@ -125,13 +125,15 @@ class FlightParams:
     """The most a controller's flapping amplitude factor changes per second, 1/s;
     inf: each control step may jump to any factor. A command beyond it is met
     over as many control steps as it takes. Without a limit, a controller's
-    first command reshapes the stroke within one control step (amplitude 1.6
-    from the curve's 1 moves the wing 30 deg in 1 ms), and the flight's track
-    then depends on the time step up to 70 times more than an unmodulated flight's
-    (README, "Fast mode"). Assumption for studies: 10 /s, the whole 0.6-1.6
-    range in one 10 Hz wingbeat."""
+    first command reshapes the stroke within one control step (on the
+    swallowtail, amplitude 1.6 from the curve's 1 moves the target 30 deg in
+    1 ms), and the flight's track then depends on the time step up to 66 times
+    more than an unmodulated flight's (README, "Fast mode"). Assumption for
+    studies: 10 /s, the whole 0.6-1.6 range in one 10 Hz wingbeat."""
     stroke_offset_rate_rad_s: float = math.inf
-    """The same for the flapping offset, rad/s (config: stroke_offset_rate_deg_s)."""
+    """The same for the flapping offset, rad/s (config: stroke_offset_rate_deg_s).
+    The joint's range comes first: where a growing amplitude would take the
+    stroke out of the joint, the offset moves further than this to keep it in."""
 
     def steps(self, interval_s: float, name: str) -> int:
         """interval_s as a whole number of physics steps; raises if it is not one."""
@@ -154,8 +156,9 @@ class FlightParams:
                  180 / math.pi)):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
+                given = value * shown if isinstance(value, (int, float)) else value
                 raise SimulationError(f"flight.{key} must be a number > 0 ({unit}; inf: no"
-                                      f" limit), got {value * shown!r}")
+                                      f" limit), got {given!r}")
         if not MIN_DT_S <= self.dt_s <= MAX_DT_S:
             raise SimulationError(f"flight.dt_s must be in [{MIN_DT_S:g}, {MAX_DT_S:g}] s,"
                                   f" got {self.dt_s}")
@@ -860,7 +863,8 @@ class _FlapModulation:
     Clamping: a and d first to within the rate limits' change per control step
     of their last values (FlightParams.stroke_*_rate_*), then a to [0, a_max],
     a_max the joint's span over the curve's, then d so that the modulated stroke
-    q_c + d +- a (q_max - q_min) / 2 fits in the joint (the joint before d's limit);
+    q_c + d +- a (q_max - q_min) / 2 fits in the joint (which may move d beyond its
+    limit, where a grows);
     the allowed (a, d) form a convex set, so every ramp stays inside it. The
     feed-forward follows the ramp: with a and d linear in time, the target
     q + (a - 1)(q - q_c) + d has the rate a q' + a' (q - q_c) + d' and the

@@ -33,8 +33,8 @@ limited (flight.stroke_amplitude_rate_per_s = 10 /s) the same flight is 0.28 mm
 off, as the unmodulated one (studies/stroke_rate.py); unlimited_stroke() tells
 such a config, and the command line warns of it.
 
-That is what decided whether an optimisation done in the fast mode keeps its
-H at the paper's dt (studies/fast_replay.py). Without the limit, the cruise
+In the runs measured, the limit decided whether an optimisation done in the
+fast mode keeps its H at the paper's dt (studies/fast_replay.py). Without it, the cruise
 study's networks, which ask for a reshaped stroke from their first command,
 kept 0.1-99 % of it (most of them under 76 %), scored from one start or
 several; with it (studies/cruise/limited.toml, robust_limited.toml) every run

@@ -2,8 +2,8 @@
 
 A controller that modulates the flapping (flap_amplitude, flap_offset) has its
 first command met within the first control step: amplitude 1.6 from the
-curve's 1 at the top of the swallowtail's stroke moves the wing 30 deg in that
-millisecond, at 30 000 deg/s. This script flies the swallowtail with such a
+curve's 1 at the top of the swallowtail's stroke moves the wing's target 30 deg
+in that millisecond, at 30 000 deg/s. This script flies the swallowtail with such a
 controller (feathering 0, a fixed amplitude factor asked from the start) at
 the paper's dt and at 2 and 3 times it (the fast mode's), the fast mode's
 3000 rad/s servos, with the stroke's reshaping unlimited and limited

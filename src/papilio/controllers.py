@@ -320,6 +320,14 @@ class ControllerParams:
                                                           for name in self.outputs))
 
     @property
+    def output_kinds(self) -> frozenset[str]:
+        """The shared outputs it sets, for both wings or per side ('flap_offset' for
+        'flap_offset_right'); the paper's network sets the feathering."""
+        if self.kind != "mlp":
+            return frozenset({"feathering"})
+        return frozenset(_kind(name)[0] for name in self.outputs)
+
+    @property
     def modulates_flapping(self) -> bool:
         """Whether some output sets the flapping's offset or amplitude."""
         return self.kind == "mlp" and any(not name.startswith("feathering")

@@ -68,10 +68,7 @@ BOUNDS = {
 def unlimited_stroke(run_config: config.RunConfig) -> bool:
     """Whether run_config's controller reshapes the stroke with no rate limit on
     some part it sets, where the fast mode's bounds do not hold (module docstring)."""
-    controller, flight = run_config.controller, run_config.flight
-    if not controller.modulates_flapping:
-        return False
-    sets = {name.split("_left")[0].split("_right")[0] for name in controller.outputs}
+    sets, flight = run_config.controller.output_kinds, run_config.flight
     return (("flap_amplitude" in sets and math.isinf(flight.stroke_amplitude_rate_per_s))
             or ("flap_offset" in sets and math.isinf(flight.stroke_offset_rate_rad_s)))
 

@@ -4,8 +4,11 @@ In one process, alternating (best of --repeat each):
 
   one 10 s flight of the paper model on one thread, with the altitude band
   off so that every flight runs every step:
-    bare         mujoco.rollout of the same model without papilio.aero, its
-                 servo commands computed beforehand (the engine alone);
+    bare timed   mujoco.rollout of the same model without papilio.aero, its
+                 servo commands computed beforehand, with the wall-clock timer
+                 that the mujoco package installs (as a user's rollout runs);
+    bare         the same without that timer (papilio.engine_timer): the
+                 engine alone, as papilio's own batches step;
     bare + aero  the same with papilio.aero (the engine and papilio's air);
     python       papilio's Python path (simulation.Flights) with the paper's
                  4-4-1 network called every 1 ms;
@@ -22,6 +25,7 @@ Run:
 """
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
@@ -31,8 +35,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from papilio import (config, controllers, drive, evaluation, experiments, fast, flapping,
-                     model, simulation)
+from papilio import (config, controllers, drive, engine_timer, evaluation, experiments, fast,
+                     flapping, model, simulation)
 
 try:
     from flight_speed import cpu_name
@@ -49,8 +53,9 @@ def worst_case(run_config: config.RunConfig) -> config.RunConfig:
         run_config.flight, altitude_limit_m=1e9))
 
 
-def bare(run_config: config.RunConfig, with_aero: bool) -> float:
-    """Wall time of mujoco.rollout of the flapping-only flight, s."""
+def bare(run_config: config.RunConfig, with_aero: bool, timed: bool = False) -> float:
+    """Wall time of mujoco.rollout of the flapping-only flight, s; timed: with
+    the mujoco package's timer."""
     butterfly = model.build(run_config.butterfly, run_config.aero, run_config.servo,
                             timestep_s=run_config.flight.dt_s, with_plugin=with_aero)
     curve = flapping.FlappingCurve.from_params(run_config.flapping)
@@ -65,9 +70,10 @@ def bare(run_config: config.RunConfig, with_aero: bool) -> float:
     control = np.zeros((1, nstep, m.nu))
     control[0][:, butterfly.flap_ctrl] = butterfly.servo.feedforward(
         curve.angle(t), curve.rate(t), curve.acceleration(t))[:, None]
-    start = time.perf_counter()
-    rollout.rollout(m, data, state[None], control, nstep=nstep)
-    return time.perf_counter() - start
+    with contextlib.nullcontext() if timed else engine_timer.off():
+        start = time.perf_counter()
+        rollout.rollout(m, data, state[None], control, nstep=nstep)
+        return time.perf_counter() - start
 
 
 def python_path(run_config: config.RunConfig, weights: np.ndarray, nthread: int) -> float:
@@ -113,7 +119,8 @@ def main() -> None:
     quick = worst_case(fast.apply(config.from_dict({})))
     rng = np.random.default_rng(0)
     one, twenty = rng.uniform(-1, 1, (1, 25)), rng.uniform(-1, 1, (20, 25))
-    single = {"bare": lambda: bare(paper, False), "bare_aero": lambda: bare(paper, True),
+    single = {"bare_timed": lambda: bare(paper, False, timed=True),
+              "bare": lambda: bare(paper, False), "bare_aero": lambda: bare(paper, True),
               "python": lambda: python_path(paper, one, 1),
               "compiled": lambda: compiled_path(paper, one, 1),
               "fast": lambda: compiled_path(quick, one, 1)}

@@ -155,15 +155,17 @@ typedef struct {
   double chord;   // mean chord of a sheet, m (rotational force, added mass)
 } Group;
 
-// Per-panel numbers of the sheets, one array each, so that the per-step loops
-// over a geom's panels vectorise. Geometry (geom frame, from the panels):
-// centroid c, normal n, moment c x n, area; scratch for one group: velocity v
-// relative to the air, v_n = v . n, s = |v|, |v_t| (v_t = v - v_n n), the
-// coefficients, s / |v_t|, and the terms (see sheet_group).
+// Per-panel numbers, one array each, so that the per-step loops over a geom's
+// panels vectorise. Geometry (geom frame, from the panels): centroid c, normal
+// n, moment c x n, area; scratch for one group: velocity v relative to the
+// air, v_n = v . n, s = |v|, |v_t| (v_t = v - v_n n), the coefficients,
+// s / |v_t|, the terms (see sheet_group), and each panel's force and its
+// moment about the geom origin (eq. 1's signed strength s_eq1 in S_FX).
 enum {
   S_CX, S_CY, S_CZ, S_NX, S_NY, S_NZ, S_MX, S_MY, S_MZ, S_AREA,  // geometry
   S_VX, S_VY, S_VZ, S_VN, S_SPEED, S_ACROSS, S_CL, S_CDRAG, S_PER_ACROSS,
   S_LIFT_N, S_LIFT_V, S_DRAG_V, S_ROT_N, S_AM_N,
+  S_FX, S_FY, S_FZ, S_TX, S_TY, S_TZ,
   NSHEET
 };
 
@@ -188,12 +190,9 @@ typedef struct {
   Panel* panel;
   int ngroup;
   Group* group;
-  double* packed;   // per panel: normal (3), moment (3), area; contiguous
   double* wrench;   // per body: force (3), torque about its origin (3); scratch
-  double* sheet[NSHEET];  // per panel (quasisteady; geometry, then scratch)
+  double* sheet[NSHEET];  // per panel: geometry, then scratch (S_*)
 } Aero;
-
-#define NPACKED 7
 
 static const char* kAttributes[] = {
     "model", "rho",  "cd",         "wind",           "lift",           "drag",
@@ -492,7 +491,6 @@ static void aero_free(Aero* aero) {
   free(aero->panel_start);
   free(aero->panel);
   free(aero->group);
-  free(aero->packed);
   free(aero->wrench);
   free(aero->table);
   free(aero->wind.mode);
@@ -585,22 +583,19 @@ static Aero* aero_build(const mjModel* m, int instance) {
   }
   aero->panel_start[aero->nbody] = aero->npanel;
 
-  // the per-step layout: groups of panels sharing a geom, packed numbers
+  // the per-step layout: groups of panels sharing a geom, one array per number
   int n = aero->npanel > 0 ? aero->npanel : 1;
   aero->group = (Group*)malloc(sizeof(Group) * n);
-  aero->packed = (double*)malloc(sizeof(double) * NPACKED * n);
   aero->wrench = (double*)malloc(sizeof(double) * 6 * (aero->nbody > 0 ? aero->nbody : 1));
-  if (!aero->group || !aero->packed || !aero->wrench) {
+  if (!aero->group || !aero->wrench) {
     aero_free(aero);
     return NULL;
   }
-  if (aero->model == MODEL_QUASISTEADY) {
-    for (int k = 0; k < NSHEET; k++) {
-      aero->sheet[k] = (double*)calloc(n, sizeof(double));
-      if (!aero->sheet[k]) {
-        aero_free(aero);
-        return NULL;
-      }
+  for (int k = 0; k < NSHEET; k++) {
+    aero->sheet[k] = (double*)calloc(n, sizeof(double));
+    if (!aero->sheet[k]) {
+      aero_free(aero);
+      return NULL;
     }
   }
   aero->ngroup = 0;
@@ -609,18 +604,12 @@ static Aero* aero_build(const mjModel* m, int instance) {
     for (int p = aero->panel_start[i]; p < aero->panel_start[i + 1]; p++) {
       Panel* panel = aero->panel + p;
       mju_cross(panel->moment, panel->centroid, panel->normal);
-      if (aero->model == MODEL_QUASISTEADY) {
-        for (int j = 0; j < 3; j++) {
-          aero->sheet[S_CX + j][p] = panel->centroid[j];
-          aero->sheet[S_NX + j][p] = panel->normal[j];
-          aero->sheet[S_MX + j][p] = panel->moment[j];
-        }
-        aero->sheet[S_AREA][p] = panel->area;
+      for (int j = 0; j < 3; j++) {
+        aero->sheet[S_CX + j][p] = panel->centroid[j];
+        aero->sheet[S_NX + j][p] = panel->normal[j];
+        aero->sheet[S_MX + j][p] = panel->moment[j];
       }
-      double* packed = aero->packed + NPACKED * p;
-      mju_copy3(packed, panel->normal);
-      mju_copy3(packed + 3, panel->moment);
-      packed[6] = panel->area;
+      aero->sheet[S_AREA][p] = panel->area;
       Group* last = aero->ngroup ? aero->group + aero->ngroup - 1 : NULL;
       if (last && last->geom == panel->geom) {
         last->end = p + 1;
@@ -900,6 +889,111 @@ static void add_body_wrench(const mjModel* m, const mjData* d, int b,
   }
 }
 
+// The force on each sheet panel of group from its terms (sheet_group), and its
+// moment about the geom origin, into S_F* and S_T* (geom frame).
+static void sheet_forces(const Aero* aero, const Group* group) {
+  const int start = group->start, n = group->end - group->start;
+  double* const* S = aero->sheet;
+  const double* restrict cx = S[S_CX] + start;
+  const double* restrict cy = S[S_CY] + start;
+  const double* restrict cz = S[S_CZ] + start;
+  const double* restrict nx = S[S_NX] + start;
+  const double* restrict ny = S[S_NY] + start;
+  const double* restrict nz = S[S_NZ] + start;
+  const double* restrict vx = S[S_VX];
+  const double* restrict vy = S[S_VY];
+  const double* restrict vz = S[S_VZ];
+  const double* restrict lift_n = S[S_LIFT_N];
+  const double* restrict lift_v = S[S_LIFT_V];
+  const double* restrict drag_v = S[S_DRAG_V];
+  const double* restrict rot_n = S[S_ROT_N];
+  const double* restrict am_n = S[S_AM_N];
+  double* restrict fx = S[S_FX];
+  double* restrict fy = S[S_FY];
+  double* restrict fz = S[S_FZ];
+  double* restrict tx = S[S_TX];
+  double* restrict ty = S[S_TY];
+  double* restrict tz = S[S_TZ];
+  IVDEP
+  for (int i = 0; i < n; i++) {
+    double along_n = lift_n[i] + rot_n[i] + am_n[i];
+    double along_v = lift_v[i] + drag_v[i];
+    double x = along_n * nx[i] + along_v * vx[i];
+    double y = along_n * ny[i] + along_v * vy[i];
+    double z = along_n * nz[i] + along_v * vz[i];
+    fx[i] = x;
+    fy[i] = y;
+    fz[i] = z;
+    tx[i] = cy[i] * z - cz[i] * y;  // c x f
+    ty[i] = cz[i] * x - cx[i] * z;
+    tz[i] = cx[i] * y - cy[i] * x;
+  }
+}
+
+// force += sum of S_F*[0..n), torque += sum of S_T*[0..n), in panel order
+// (a sum is not reordered, so that its bits stay those of a plain loop).
+static void sum_forces(const Aero* aero, int n, double force[3], double torque[3]) {
+  double* const* S = aero->sheet;
+  const double* restrict fx = S[S_FX];
+  const double* restrict fy = S[S_FY];
+  const double* restrict fz = S[S_FZ];
+  const double* restrict tx = S[S_TX];
+  const double* restrict ty = S[S_TY];
+  const double* restrict tz = S[S_TZ];
+  double f0 = force[0], f1 = force[1], f2 = force[2];
+  double t0 = torque[0], t1 = torque[1], t2 = torque[2];
+  for (int i = 0; i < n; i++) {
+    f0 += fx[i];
+    f1 += fy[i];
+    f2 += fz[i];
+    t0 += tx[i];
+    t1 += ty[i];
+    t2 += tz[i];
+  }
+  force[0] = f0, force[1] = f1, force[2] = f2;
+  torque[0] = t0, torque[1] = t1, torque[2] = t2;
+}
+
+// Eq. 1 on every panel of group, moving with the geom frame's v_g and w_g
+// (relative to the air; geom frame): v_n = v_g . n + w_g . (c x n), its
+// strength s (eq1) into S_FX, then force += s n and torque += s (c x n) over
+// the panels in order. k = rho cd / 2.
+static void eq1_group(const Aero* aero, const Group* group, double k, const double vg[3],
+                      const double wg[3], double force[3], double torque[3]) {
+  const int start = group->start, n = group->end - group->start;
+  double* const* S = aero->sheet;
+  const double* restrict nx = S[S_NX] + start;
+  const double* restrict ny = S[S_NY] + start;
+  const double* restrict nz = S[S_NZ] + start;
+  const double* restrict mx = S[S_MX] + start;
+  const double* restrict my = S[S_MY] + start;
+  const double* restrict mz = S[S_MZ] + start;
+  const double* restrict area = S[S_AREA] + start;
+  double* restrict strength = S[S_FX];
+  const double vg0 = vg[0], vg1 = vg[1], vg2 = vg[2], wg0 = wg[0], wg1 = wg[1], wg2 = wg[2];
+  const int one_sided = !group->two_sided;
+  IVDEP
+  for (int i = 0; i < n; i++) {
+    double v_n = vg0 * nx[i] + vg1 * ny[i] + vg2 * nz[i] + wg0 * mx[i] + wg1 * my[i] +
+                 wg2 * mz[i];
+    double s = -k * area[i] * fabs(v_n) * v_n;  // eq1(), without its branch
+    strength[i] = one_sided && v_n <= 0 ? 0.0 : s;
+  }
+  double f0 = force[0], f1 = force[1], f2 = force[2];
+  double t0 = torque[0], t1 = torque[1], t2 = torque[2];
+  for (int i = 0; i < n; i++) {
+    const double s = strength[i];
+    f0 += s * nx[i];
+    f1 += s * ny[i];
+    f2 += s * nz[i];
+    t0 += s * mx[i];
+    t1 += s * my[i];
+    t2 += s * mz[i];
+  }
+  force[0] = f0, force[1] = f1, force[2] = f2;
+  torque[0] = t0, torque[1] = t1, torque[2] = t2;
+}
+
 // Apply every panel's force to qfrc_passive, as one wrench per body.
 //
 // The work is done in each geom's frame. A panel at centroid c with normal n
@@ -936,33 +1030,10 @@ static void aero_apply(const mjModel* m, mjData* d, int instance, const Aero* ae
       if (state) geom_rates(state, group->slot, mode, d->time, v_geom, w_geom, rate);
       // the whole relative velocity counts: v_g + w_g x c per panel
       sheet_group(aero, group, v_geom, w_geom, state ? rate : NULL);
-      double* const* S = aero->sheet;
-      for (int i = 0; i < group->end - group->start; i++) {
-        const Panel* panel = aero->panel + group->start + i;
-        const double* n = panel->normal;
-        double along_n = S[S_LIFT_N][i] + S[S_ROT_N][i] + S[S_AM_N][i];
-        double along_v = S[S_LIFT_V][i] + S[S_DRAG_V][i];
-        double f[3], moment[3];
-        f[0] = along_n * n[0] + along_v * S[S_VX][i];
-        f[1] = along_n * n[1] + along_v * S[S_VY][i];
-        f[2] = along_n * n[2] + along_v * S[S_VZ][i];
-        cross3(moment, panel->centroid, f);
-        for (int j = 0; j < 3; j++) {
-          force[j] += f[j];
-          torque[j] += moment[j];
-        }
-      }
+      sheet_forces(aero, group);
+      sum_forces(aero, group->end - group->start, force, torque);
     } else {
-      const double* packed = aero->packed + NPACKED * group->start;
-      for (int p = group->start; p < group->end; p++, packed += NPACKED) {
-        double v_n = v_geom[0] * packed[0] + v_geom[1] * packed[1] + v_geom[2] * packed[2] +
-                     w_geom[0] * packed[3] + w_geom[1] * packed[4] + w_geom[2] * packed[5];
-        double s = eq1(k, packed[6], group->two_sided, v_n);
-        for (int j = 0; j < 3; j++) {
-          force[j] += s * packed[j];
-          torque[j] += s * packed[3 + j];
-        }
-      }
+      eq1_group(aero, group, k, v_geom, w_geom, force, torque);
     }
     // to the world frame, torque about the body origin: R tau + arm x R F
     const double* R = d->geom_xmat + 9 * group->geom;

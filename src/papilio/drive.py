@@ -25,7 +25,8 @@ import mujoco
 from mujoco import batch as mjbatch
 import numpy as np
 
-from papilio import _native, controllers, course, fitness, flapping, model, simulation
+from papilio import (_native, controllers, course, engine_timer, fitness, flapping, model,
+                     simulation)
 
 if TYPE_CHECKING:
     from papilio import config
@@ -300,6 +301,7 @@ class CompiledFlights:
             raise DriveError(f"the model's papilio.drive holds {held} weights; the network"
                              f" needs {self.nweight}")
 
+    @engine_timer.untimed
     def run(self, weights: np.ndarray | None = None, n: int | None = None,
             progress=None, course_points: np.ndarray | None = None,
             start_velocity_m_s: np.ndarray | None = None) -> simulation.FlightRecord:

@@ -48,7 +48,8 @@ import numpy as np
 from gymnasium import spaces
 from mujoco import batch as mjbatch
 
-from papilio import config, controllers, course, drive, experiments, fast, simulation, tasks
+from papilio import (config, controllers, course, drive, engine_timer, experiments, fast,
+                     simulation, tasks)
 
 ENVS = {"papilio/Cruise-v0": "cruise", "papilio/Waypoints-v0": "waypoints"}
 """The registered ids and their tasks."""
@@ -225,6 +226,7 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         self._start(np.arange(self.num_envs))
         return self._observe(), {}
 
+    @engine_timer.untimed
     def step(self, actions):
         actions = np.asarray(actions, dtype=float).reshape(self.num_envs, len(ACTIONS))
         restart = np.flatnonzero(self._done)

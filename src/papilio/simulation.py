@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from papilio import controllers, flapping
+from papilio import controllers, engine_timer, flapping
 from papilio import course as course_
 from papilio.model import ButterflyModel, ServoParams
 
@@ -467,6 +467,7 @@ class Flights:
                 forms[:, a, b] = value[[0, 2]]
         return np.concatenate([forms[0], forms[1]], axis=1)
 
+    @engine_timer.untimed
     def run(self, n: int, controller: controllers.Controller | None = None,
             progress: Callable[[int, int], None] | None = None,
             score: StepScore | None = None, sink: SampleSink | None = None,

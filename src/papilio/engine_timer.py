@@ -1,0 +1,89 @@
+"""MuJoCo's wall-clock timer, left out of papilio's own flights.
+
+MuJoCo calls ``mjcb_time`` twice for each stage of every step (position,
+velocity, actuation, acceleration, integration, ...) to fill
+``MjData.timer``, its profiler. MuJoCo alone leaves it unset; the ``mujoco``
+Python package installs one at import, a ``clock_gettime`` per call. On the
+shared 2-core Xeon of the README's benchmark those calls were 14-15 % of a
+papilio step in ``perf`` (2026-12-15): a fifth of MuJoCo's own step of the
+butterfly.
+
+:func:`off` clears the callback while papilio's batches step, and puts the
+previous one back afterwards. Only the package's default timer is cleared: a
+timer that you set with ``mujoco.set_mjcb_time`` (a Python callable or a
+ctypes function) stays, so your profiling still sees papilio's flights. The
+physics does not read the timer, so a flight is the same to the bit either way
+(tests/test_engine_timer.py). ``MjData.timer`` stays at zero for the flights
+run without it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import functools
+import threading
+from collections.abc import Callable, Iterator
+from typing import TypeVar
+
+import mujoco
+
+from papilio import _native
+
+_lock = threading.Lock()
+_depth = 0  # nesting of off() in this process
+_saved: int | None = None  # the callback that the outermost off() took away
+_slot: ctypes.c_void_p | None = None
+T = TypeVar("T")
+
+
+def _callback_slot() -> ctypes.c_void_p:
+    """libmujoco's global ``mjcb_time`` (a function pointer), as ctypes sees it."""
+    global _slot
+    if _slot is None:
+        library = ctypes.CDLL(str(_native._libmujoco_path()))
+        _slot = ctypes.c_void_p.in_dll(library, "mjcb_time")
+    return _slot
+
+
+def installed() -> bool:
+    """Whether MuJoCo's steps call a timer now."""
+    return _callback_slot().value is not None
+
+
+@contextlib.contextmanager
+def off() -> Iterator[None]:
+    """Step without the mujoco package's default timer inside the block.
+
+    Nests, and is safe to enter from several threads: the timer comes back
+    when the last block ends. A timer set with ``mujoco.set_mjcb_time`` is
+    left in place.
+    """
+    global _depth, _saved
+    slot = _callback_slot()
+    with _lock:
+        if _depth == 0:
+            _saved = None
+            if mujoco.get_mjcb_time() is None and slot.value is not None:
+                _saved, slot.value = slot.value, None
+        _depth += 1
+    try:
+        yield
+    finally:
+        with _lock:
+            _depth -= 1
+            if _depth == 0 and _saved is not None:
+                if slot.value is None:  # unless someone set a timer meanwhile
+                    slot.value = _saved
+                _saved = None
+
+
+def untimed(function: Callable[..., T]) -> Callable[..., T]:
+    """Decorator: run function inside :func:`off`."""
+
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        with off():
+            return function(*args, **kwargs)
+
+    return wrapper

@@ -47,6 +47,26 @@ except ImportError:  # run from elsewhere
         return platform.processor() or platform.machine()
 
 
+def cpu_ticks() -> tuple[int, int] | None:
+    """(steal, all) CPU ticks since boot from /proc/stat (Linux), None elsewhere:
+    on a virtual machine, steal is the time the host ran something else while
+    this machine's CPUs wanted to run."""
+    try:
+        with open("/proc/stat") as file:
+            fields = [int(v) for v in file.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
+def steal_share(before: tuple[int, int] | None) -> float | None:
+    """The share of CPU time stolen by the host since before (cpu_ticks())."""
+    after = cpu_ticks()
+    if before is None or after is None or after[1] == before[1]:
+        return None
+    return (after[0] - before[0]) / (after[1] - before[1])
+
+
 def worst_case(run_config: config.RunConfig) -> config.RunConfig:
     """run_config with the altitude band off: every flight runs its whole time."""
     return dataclasses.replace(run_config, flight=dataclasses.replace(
@@ -127,6 +147,7 @@ def main() -> None:
     generation = {"python": lambda: python_path(paper, twenty, 0),
                   "compiled": lambda: compiled_path(paper, twenty, 0),
                   "fast": lambda: compiled_path(quick, twenty, 0)}
+    ticks = cpu_ticks()
     walls = {f"flight_{name}": [] for name in single}
     walls.update({f"generation_{name}": [] for name in generation})
     for _ in range(args.repeat):  # alternating, so that all see the same machine
@@ -135,12 +156,13 @@ def main() -> None:
         for name, run in generation.items():
             walls[f"generation_{name}"].append(run())
     best = {name: min(values) for name, values in walls.items()}
+    steal = steal_share(ticks)
     cma_config = fast.apply(config.from_dict({"optimize": {"optimizer": "cmaes"}}))
     cma_wall, cma_steps = cmaes_generation(cma_config, 256)
     steps = paper.flight.nstep
     figures = {"date": time.strftime("%Y-%m-%d"), "machine": f"{cpu_name()},"
                f" {os.cpu_count()} CPUs", "mujoco": mujoco.__version__,
-               "repeat": args.repeat, "paper_steps": steps,
+               "repeat": args.repeat, "paper_steps": steps, "cpu_steal_share": steal,
                "fast_dt_s": quick.flight.dt_s, "best_wall_s": best, "all_wall_s": walls,
                "cmaes256_generation_wall_s": cma_wall, "cmaes256_generation_steps": cma_steps}
     print(f"10 s flight, paper model, paper network, one thread (best of {args.repeat}):")
@@ -153,6 +175,8 @@ def main() -> None:
         wall = best[f"generation_{name}"]
         print(f"  {name:10s} {wall:7.3f} s  {best['generation_python'] / wall:5.2f}x faster"
               " than python")
+    if steal is not None:
+        print(f"CPU time stolen by the host during the flights and generations: {steal:.0%}")
     print(f"CMA-ES generation of 256 in fast mode (band on): {cma_wall:.2f} s,"
           f" {cma_steps} steps; 100 generations ~ {cma_wall * 100 / 60:.1f} min")
     if args.json:

@@ -6,7 +6,8 @@ the reward). Times ButterflyVectorEnv(n, "waypoints") stepping random actions,
 at the fast mode's time step and at the paper's, alternating in one process,
 and the bare Batch.rollout of the same simulations for the physics alone,
 stepped in calls of 1, 10 and 300 control periods (what the calls cost), and
-MuJoCo's mj_step of the model on one thread (what a step costs):
+MuJoCo's mj_step of the model on one thread (what a step costs), all without
+the mujoco package's timer, as the env's own steps run (papilio.engine_timer):
 
     .venv/bin/python benchmarks/env_speed.py [--envs 256] [--steps 300] [--repeat 3]
 """
@@ -19,7 +20,7 @@ import time
 import mujoco
 import numpy as np
 
-from papilio import env
+from papilio import engine_timer, env
 
 try:
     from flight_speed import cpu_name
@@ -85,13 +86,14 @@ def main() -> None:
     best = {name: (0.0, 0.0) for name in vectors}
     calls = {name: {} for name in vectors}
     step_us = {name: float("inf") for name in vectors}
-    for _ in range(args.repeat):  # alternating, so that both see the same machine
-        for name, vector in vectors.items():
-            rates = throughput(vector, args.steps, rng)
-            best[name] = tuple(max(a, b) for a, b in zip(best[name], rates))
-            for periods, rate in physics_by_call(vector, args.steps).items():
-                calls[name][periods] = max(calls[name].get(periods, 0.0), rate)
-            step_us[name] = min(step_us[name], step_cost_us(vector))
+    with engine_timer.off():
+        for _ in range(args.repeat):  # alternating, so that both see the same machine
+            for name, vector in vectors.items():
+                rates = throughput(vector, args.steps, rng)
+                best[name] = tuple(max(a, b) for a, b in zip(best[name], rates))
+                for periods, rate in physics_by_call(vector, args.steps).items():
+                    calls[name][periods] = max(calls[name].get(periods, 0.0), rate)
+                step_us[name] = min(step_us[name], step_cost_us(vector))
     figures = {"date": time.strftime("%Y-%m-%d"), "machine": f"{cpu_name()}, {os.cpu_count()} CPUs",
                "mujoco": mujoco.__version__, "envs": args.envs}
     for name, (steps, physics) in best.items():

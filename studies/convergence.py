@@ -170,7 +170,7 @@ def default_settings() -> list[Setting]:
     dt < 2 / wn; RK4; and the wing's panel rings from 1 to 8 at the paper's dt."""
     settings = []
     for wn in (1e4, 3e3, 1e3):
-        for dt_factor in (1, 2, 3, 6, 12):
+        for dt_factor in (1, 2, 3, 4, 6, 12):
             dt = PAPER_DT_S * dt_factor
             if dt * wn < 2:
                 settings += [Setting(dt, wn, "Euler"), Setting(dt, wn, "implicit")]

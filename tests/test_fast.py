@@ -28,7 +28,8 @@ def _convergence():
 @pytest.mark.parametrize("preset", ["ooe2009", "swallowtail"])
 def test_the_fast_mode_sets_the_step_the_servos_and_the_compiled_path(preset):
     run = fast.apply(config.from_dict({"preset": preset}))
-    assert run.flight.dt_s == pytest.approx(2.5e-4)
+    assert run.flight.dt_s == pytest.approx(4e-4 / 1.2)  # four paper steps
+    assert run.flight.steps(run.flight.control_dt_s, "control_dt_s") == 3
     assert run.servo.natural_frequency_rad_s == 3000.0
     assert run.optimize.compiled
     assert run.flight.dt_s * run.servo.natural_frequency_rad_s < 2  # the servos' bound
@@ -56,12 +57,13 @@ def test_the_fast_mode_stays_within_its_bounds():
 
 def test_a_stroke_reshaped_in_one_control_step_breaks_the_track_bound_a_rate_limit_keeps():
     """Amplitude 1.6 from the curve's 1 in the first 1 ms moves the wing 30 deg in
-    that millisecond; the fast mode's track over 0.1 s is then 14 mm from the converged
-    one's (0.3 mm for the unmodulated stroke). Limited to 10 /s (the whole range in a
-    wingbeat), the reshaping spreads over 60 ms and the track is 0.3 mm off again."""
+    that millisecond; the fast mode's track over 0.1 s is then 18 mm from the converged
+    one's (0.37 mm for the unmodulated stroke). Limited to 10 /s (the whole range in a
+    wingbeat), the reshaping spreads over 60 ms and the track is 0.39 mm off again."""
     study = _load("stroke_rate")
     gaps = {row["amplitude_rate_per_s"]: row["track_mm_0.1s"]
-            for rate in (np.inf, 10.0) for row in study.errors(1.6, rate, multiples=(3,))}
+            for rate in (np.inf, 10.0)
+            for row in study.errors(1.6, rate, multiples=(fast.FAST_MULTIPLE,))}
     assert gaps[np.inf] > 5 * fast.BOUNDS["track_error_mm_0.1s"]
     assert gaps[10.0] < fast.BOUNDS["track_error_mm_0.1s"]
 

@@ -1,7 +1,7 @@
 """The fast mode: the largest time step whose errors stay inside stated bounds.
 
-``--fast`` (``fly``, ``optimize``) runs a config at FAST_DT_S, three times the
-paper's time step, with servos of FAST_SERVO_RAD_S (the default 1e4 rad/s
+``--fast`` (``fly``, ``optimize``) runs a config at FAST_DT_S, four times the
+paper's time step (three steps per 1 ms control period), with servos of FAST_SERVO_RAD_S (the default 1e4 rad/s
 servos are unstable above dt = 2 / wn = 2e-4 s), and evaluates optimisations
 on the compiled path (papilio.drive). The paper-dt mode stays the default, for
 reproduction.
@@ -21,16 +21,20 @@ holds the fast mode to them):
 
 At the paper's own step the four are 0.16 %, 0.25 %, 0.19 mm and 6 % (the
 last with the 1e4 rad/s servos, whose 1 ms feathering jumps the step barely
-resolves; 0.8 % with 3000 rad/s servos); at FAST_DT_S 0.67 %, 0.74 %,
-0.63 mm and 3.1 % on the ooe2009 butterfly. Six times the paper's step
-breaks the force and vacuum bounds (1.4 %, 1.5 %).
+resolves; 0.8 % with 3000 rad/s servos); at FAST_DT_S 0.91 %, 0.98 %,
+0.85 mm and 4.3 % on the ooe2009 butterfly (0.42 %, 0.10 %, 0.37 mm and
+4.3 % on the swallowtail). The step must divide the 1 ms control period, so
+the next one up, six times the paper's, is the next candidate, and it breaks
+the force and vacuum bounds (1.4 %, 1.5 %). Up to 2026-12-15 the fast mode
+ran at three times the paper's step (0.67 %, 0.74 %, 0.63 mm, 3.1 %), which
+the study had tried; a run's config.toml keeps the step it ran at.
 
 The bounds were measured on the curve's own stroke. A controller that reshapes
 the stroke (flap_amplitude, flap_offset) within one control step breaks them:
-amplitude 1.6 asked from the start moves the track 14 mm from the converged
+amplitude 1.6 asked from the start moves the track 18 mm from the converged
 one in 0.1 s at FAST_DT_S (4.8 mm at the paper's dt). With the stroke's rate
-limited (flight.stroke_amplitude_rate_per_s = 10 /s) the same flight is 0.28 mm
-off, as the unmodulated one (studies/stroke_rate.py); unlimited_stroke() tells
+limited (flight.stroke_amplitude_rate_per_s = 10 /s) the same flight is 0.39 mm
+off, as the unmodulated one (0.37 mm) (studies/stroke_rate.py); unlimited_stroke() tells
 such a config, and the command line warns of it.
 
 In the runs measured, the limit decided whether an optimisation done in the
@@ -38,7 +42,8 @@ fast mode keeps its H at the paper's dt (studies/fast_replay.py). Without it, th
 study's networks, which ask for a reshaped stroke from their first command,
 kept 0.1-99 % of it (most of them under 76 %), scored from one start or
 several; with it (studies/cruise/limited.toml, robust_limited.toml) every run
-measured keeps at least 96 % (README "Fast mode"). Check a network at a
+measured keeps at least 96 %, at the earlier three-paper-step fast mode and at
+this one (README "Fast mode"). Check a network at a
 smaller step before trusting it all the same: a 10 s flight is chaotic, and
 one flight of several may part from its trained path.
 """
@@ -50,11 +55,13 @@ import math
 
 from papilio import config, fitness
 
-FAST_DT_S = 3 * fitness.PAPER_DT_S
-"""The fast mode's time step, s (2.5e-4: 4 steps per 1 ms control period)."""
+FAST_MULTIPLE = 4
+"""The fast mode's time step in paper steps."""
+FAST_DT_S = FAST_MULTIPLE * fitness.PAPER_DT_S
+"""The fast mode's time step, s (3.3e-4: 3 steps per 1 ms control period)."""
 FAST_SERVO_RAD_S = 3000.0
 """The fast mode's servo natural frequency, rad/s: 48 times the wingbeat's
-63 rad/s, and dt wn = 0.75, well inside the explicit bound dt wn < 2."""
+63 rad/s, and dt wn = 1.0, inside the explicit bound dt wn < 2."""
 
 BOUNDS = {
     "force_error_of_weight": 0.01,

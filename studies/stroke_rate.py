@@ -6,10 +6,11 @@ curve's 1 at the top of the swallowtail's stroke moves the wing's target 30 deg
 in that millisecond, at 30 000 deg/s. This script flies the swallowtail with such a
 controller (feathering 0, a fixed amplitude factor asked from the start) at
 the paper's dt and at 2, 3 and 4 times it (4: the fast mode's; 3: its step
-until 2026-12-15), the fast mode's 3000 rad/s servos, with the stroke's reshaping unlimited and limited
-(flight.stroke_amplitude_rate_per_s), and prints the largest distance of the
-body's centre of mass from that of the same flight at a quarter of the paper's
-dt over the first 0.1 s and 0.3 s, and of its pitch over 0.1 s:
+until 2026-12-15), the fast mode's 3000 rad/s servos, with the stroke's
+reshaping unlimited and limited (flight.stroke_amplitude_rate_per_s), and
+prints the largest distance of the body's centre of mass from that of the same
+flight at a quarter of the paper's dt over the first 0.1 s and 0.3 s, and of
+its pitch over 0.1 s:
 
     .venv/bin/python studies/stroke_rate.py [--json FILE]
 """

@@ -70,9 +70,9 @@ def _add_task_options(parser: argparse.ArgumentParser) -> None:
 
 def _add_fast_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fast", action="store_true",
-                        help=f"fast mode: dt {fast.FAST_DT_S:.3g} s ({fast.FAST_MULTIPLE}x the paper's) with"
-                             f" {fast.FAST_SERVO_RAD_S:g} rad/s servos and, for optimize, the"
-                             " compiled drive; its errors stay within the bounds of"
+                        help=f"fast mode: dt {fast.FAST_DT_S:.3g} s ({fast.FAST_MULTIPLE}x the"
+                             f" paper's) with {fast.FAST_SERVO_RAD_S:g} rad/s servos and, for"
+                             " optimize, the compiled drive; its errors stay within the bounds of"
                              " papilio.fast (README, 'Fast mode')")
 
 

@@ -4,17 +4,18 @@ MuJoCo calls ``mjcb_time`` twice for each stage of every step (position,
 velocity, actuation, acceleration, integration, ...) to fill
 ``MjData.timer``, its profiler. MuJoCo alone leaves it unset; the ``mujoco``
 Python package installs one at import, a ``clock_gettime`` per call. On the
-shared 2-core Xeon of the README's benchmark those calls were 14-15 % of a
-papilio step in ``perf`` (2026-12-15): a fifth of MuJoCo's own step of the
-butterfly.
+shared 2-core Xeon of the README's benchmark those calls were 14.6 % of a
+fast-mode step in ``perf`` (2026-12-15), and ``mujoco.rollout`` of the
+butterfly without papilio's air took 1.41-1.66 times as long with the timer as
+without it (benchmarks/compiled_speed.py).
 
 :func:`off` clears the callback while papilio's batches step, and puts the
 previous one back afterwards. Only the package's default timer is cleared: a
 timer that you set with ``mujoco.set_mjcb_time`` (a Python callable or a
 ctypes function) stays, so your profiling still sees papilio's flights. The
 physics does not read the timer, so a flight is the same to the bit either way
-(tests/test_engine_timer.py). ``MjData.timer`` stays at zero for the flights
-run without it.
+(tests/test_engine_timer.py). ``MjData.timer`` counts the steps run without it
+but adds no time for them.
 """
 
 from __future__ import annotations

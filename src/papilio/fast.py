@@ -1,8 +1,9 @@
 """The fast mode: the largest time step whose errors stay inside stated bounds.
 
 ``--fast`` (``fly``, ``optimize``) runs a config at FAST_DT_S, four times the
-paper's time step (three steps per 1 ms control period), with servos of FAST_SERVO_RAD_S (the default 1e4 rad/s
-servos are unstable above dt = 2 / wn = 2e-4 s), and evaluates optimisations
+paper's time step (three steps per 1 ms control period), with servos of
+FAST_SERVO_RAD_S (the default 1e4 rad/s servos are unstable above
+dt = 2 / wn = 2e-4 s), and evaluates optimisations
 on the compiled path (papilio.drive). The paper-dt mode stays the default, for
 reproduction.
 
@@ -26,16 +27,17 @@ resolves; 0.8 % with 3000 rad/s servos); at FAST_DT_S 0.91 %, 0.98 %,
 4.3 % on the swallowtail). The step must divide the 1 ms control period, so
 the next one up, six times the paper's, is the next candidate, and it breaks
 the force and vacuum bounds (1.4 %, 1.5 %). Up to 2026-12-15 the fast mode
-ran at three times the paper's step (0.67 %, 0.74 %, 0.63 mm, 3.1 %), which
-the study had tried; a run's config.toml keeps the step it ran at.
+ran at three times the paper's step (0.67 %, 0.74 %, 0.63 mm, 3.1 %), the
+largest that the study had then tried; a run's config.toml keeps the step it
+ran at.
 
 The bounds were measured on the curve's own stroke. A controller that reshapes
 the stroke (flap_amplitude, flap_offset) within one control step breaks them:
 amplitude 1.6 asked from the start moves the track 18 mm from the converged
 one in 0.1 s at FAST_DT_S (4.8 mm at the paper's dt). With the stroke's rate
 limited (flight.stroke_amplitude_rate_per_s = 10 /s) the same flight is 0.39 mm
-off, as the unmodulated one (0.37 mm) (studies/stroke_rate.py); unlimited_stroke() tells
-such a config, and the command line warns of it.
+off, as the unmodulated one is 0.37 mm (studies/stroke_rate.py);
+unlimited_stroke() tells such a config, and the command line warns of it.
 
 In the runs measured, the limit decided whether an optimisation done in the
 fast mode keeps its H at the paper's dt (studies/fast_replay.py). Without it, the cruise

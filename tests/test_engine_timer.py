@@ -87,3 +87,18 @@ def test_papilio_runs_leave_the_timer_as_they_found_it():
     assert engine_timer.installed()
     drive.CompiledFlights(flights, None, nthread=1).run(n=1)
     assert engine_timer.installed()
+
+
+def test_off_leaves_everything_alone_where_libmujoco_cannot_be_reached(monkeypatch):
+    def missing():
+        raise ImportError("no libmujoco here")
+
+    monkeypatch.setattr(engine_timer, "_slot", None)
+    monkeypatch.setattr(engine_timer, "_no_slot", False)
+    monkeypatch.setattr(engine_timer._native, "_libmujoco_path", missing)
+    with engine_timer.off():  # no error: the flights just run timed
+        m = mujoco.MjModel.from_xml_string("<mujoco/>")
+        data = mujoco.MjData(m)
+        mujoco.mj_step(m, data)
+    assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0
+    assert engine_timer._no_slot

@@ -35,21 +35,30 @@ _lock = threading.Lock()
 _depth = 0  # nesting of off() in this process
 _saved: int | None = None  # the callback that the outermost off() took away
 _slot: ctypes.c_void_p | None = None
+_no_slot = False  # libmujoco's symbol could not be found: off() leaves the timer alone
 T = TypeVar("T")
 
 
-def _callback_slot() -> ctypes.c_void_p:
-    """libmujoco's global ``mjcb_time`` (a function pointer), as ctypes sees it."""
-    global _slot
-    if _slot is None:
-        library = ctypes.CDLL(str(_native._libmujoco_path()))
-        _slot = ctypes.c_void_p.in_dll(library, "mjcb_time")
+def _callback_slot() -> ctypes.c_void_p | None:
+    """libmujoco's global ``mjcb_time`` (a function pointer), as ctypes sees it;
+    None where this platform's libmujoco cannot be found or does not export it."""
+    global _slot, _no_slot
+    if _slot is None and not _no_slot:
+        try:
+            library = ctypes.CDLL(str(_native._libmujoco_path()))
+            _slot = ctypes.c_void_p.in_dll(library, "mjcb_time")
+        except (ImportError, OSError, ValueError):
+            _no_slot = True
     return _slot
 
 
 def installed() -> bool:
-    """Whether MuJoCo's steps call a timer now."""
-    return _callback_slot().value is not None
+    """Whether MuJoCo's steps call a timer now (where papilio cannot see the
+    callback, whether a Python timer is set)."""
+    slot = _callback_slot()
+    if slot is None:
+        return mujoco.get_mjcb_time() is not None
+    return slot.value is not None
 
 
 @contextlib.contextmanager
@@ -58,10 +67,14 @@ def off() -> Iterator[None]:
 
     Nests, and is safe to enter from several threads: the timer comes back
     when the last block ends. A timer set with ``mujoco.set_mjcb_time`` is
-    left in place.
+    left in place, and so is everything where libmujoco's ``mjcb_time``
+    cannot be reached.
     """
     global _depth, _saved
     slot = _callback_slot()
+    if slot is None:
+        yield
+        return
     with _lock:
         if _depth == 0:
             _saved = None

@@ -80,16 +80,9 @@ def bare(run_config: config.RunConfig, with_aero: bool, timed: bool = False) -> 
                             timestep_s=run_config.flight.dt_s, with_plugin=with_aero)
     curve = flapping.FlappingCurve.from_params(run_config.flapping)
     flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    state, control = flights.rollout_inputs()
     m, data = butterfly.model, mujoco.MjData(butterfly.model)
-    data.qpos[:], data.qvel[:] = flights.initial_qpos(), flights.initial_qvel()
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.empty(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, data, state, spec)
     nstep = run_config.flight.nstep
-    t = np.arange(nstep) * run_config.flight.dt_s
-    control = np.zeros((1, nstep, m.nu))
-    control[0][:, butterfly.flap_ctrl] = butterfly.servo.feedforward(
-        curve.angle(t), curve.rate(t), curve.acceleration(t))[:, None]
     with contextlib.nullcontext() if timed else engine_timer.off():
         start = time.perf_counter()
         rollout.rollout(m, data, state[None], control, nstep=nstep)

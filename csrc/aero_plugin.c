@@ -716,7 +716,9 @@ static inline void coefficients(const double* table, double t, double* cl, doubl
 // of panel i is a multiple of its normal n or of its velocity v, written to
 // aero->sheet[S_*][i - group->start]:
 //   lift = LIFT_N n + LIFT_V v,  drag = DRAG_V v,
-//   rotational = ROT_N n,        added mass = AM_N n.
+//   rotational = ROT_N n,        added mass = AM_N n;
+// then their sum on each panel, and its moment about the geom origin, to
+// S_F* and S_T*.
 // With s = |v|, v_n = v . n, v_t = v - v_n n and t = tan(a/2) = |v_n| / (s + |v_t|):
 // lift = -sign(v_n) 1/2 rho dA C_L s (s^2 n - v_n v) / |v_t| (a unit vector
 // across v, in the plane of v and n, times 1/2 rho dA s^2 C_L), none exactly
@@ -815,6 +817,27 @@ static void sheet_group(const Aero* aero, const Group* group, const double vg[3]
   } else {
     memset(am_n, 0, sizeof(double) * n);
   }
+  // each panel's force and its moment about the geom origin, c x f
+  double* restrict fx = S[S_FX];
+  double* restrict fy = S[S_FY];
+  double* restrict fz = S[S_FZ];
+  double* restrict tx = S[S_TX];
+  double* restrict ty = S[S_TY];
+  double* restrict tz = S[S_TZ];
+  IVDEP
+  for (int i = 0; i < n; i++) {
+    double along_n = lift_n[i] + rot_n[i] + am_n[i];
+    double along_v = lift_v[i] + drag_v[i];
+    double x = along_n * nx[i] + along_v * vx[i];
+    double y = along_n * ny[i] + along_v * vy[i];
+    double z = along_n * nz[i] + along_v * vz[i];
+    fx[i] = x;
+    fy[i] = y;
+    fz[i] = z;
+    tx[i] = cy[i] * z - cz[i] * y;
+    ty[i] = cz[i] * x - cx[i] * z;
+    tz[i] = cx[i] * y - cy[i] * x;
+  }
 }
 
 // Eq. 1's force on one panel moving at v (its geom frame), N, geom frame, as
@@ -889,47 +912,6 @@ static void add_body_wrench(const mjModel* m, const mjData* d, int b,
   }
 }
 
-// The force on each sheet panel of group from its terms (sheet_group), and its
-// moment about the geom origin, into S_F* and S_T* (geom frame).
-static void sheet_forces(const Aero* aero, const Group* group) {
-  const int start = group->start, n = group->end - group->start;
-  double* const* S = aero->sheet;
-  const double* restrict cx = S[S_CX] + start;
-  const double* restrict cy = S[S_CY] + start;
-  const double* restrict cz = S[S_CZ] + start;
-  const double* restrict nx = S[S_NX] + start;
-  const double* restrict ny = S[S_NY] + start;
-  const double* restrict nz = S[S_NZ] + start;
-  const double* restrict vx = S[S_VX];
-  const double* restrict vy = S[S_VY];
-  const double* restrict vz = S[S_VZ];
-  const double* restrict lift_n = S[S_LIFT_N];
-  const double* restrict lift_v = S[S_LIFT_V];
-  const double* restrict drag_v = S[S_DRAG_V];
-  const double* restrict rot_n = S[S_ROT_N];
-  const double* restrict am_n = S[S_AM_N];
-  double* restrict fx = S[S_FX];
-  double* restrict fy = S[S_FY];
-  double* restrict fz = S[S_FZ];
-  double* restrict tx = S[S_TX];
-  double* restrict ty = S[S_TY];
-  double* restrict tz = S[S_TZ];
-  IVDEP
-  for (int i = 0; i < n; i++) {
-    double along_n = lift_n[i] + rot_n[i] + am_n[i];
-    double along_v = lift_v[i] + drag_v[i];
-    double x = along_n * nx[i] + along_v * vx[i];
-    double y = along_n * ny[i] + along_v * vy[i];
-    double z = along_n * nz[i] + along_v * vz[i];
-    fx[i] = x;
-    fy[i] = y;
-    fz[i] = z;
-    tx[i] = cy[i] * z - cz[i] * y;  // c x f
-    ty[i] = cz[i] * x - cx[i] * z;
-    tz[i] = cx[i] * y - cy[i] * x;
-  }
-}
-
 // force += sum of S_F*[0..n), torque += sum of S_T*[0..n), in panel order
 // (a sum is not reordered, so that its bits stay those of a plain loop).
 static void sum_forces(const Aero* aero, int n, double force[3], double torque[3]) {
@@ -957,7 +939,9 @@ static void sum_forces(const Aero* aero, int n, double force[3], double torque[3
 // Eq. 1 on every panel of group, moving with the geom frame's v_g and w_g
 // (relative to the air; geom frame): v_n = v_g . n + w_g . (c x n), its
 // strength s (eq1) into S_FX, then force += s n and torque += s (c x n) over
-// the panels in order. k = rho cd / 2.
+// the panels in order, as sum_forces does. The products are formed inside the
+// sum rather than stored first: storing six per panel made the air 5-15 %
+// dearer. k = rho cd / 2.
 static void eq1_group(const Aero* aero, const Group* group, double k, const double vg[3],
                       const double wg[3], double force[3], double torque[3]) {
   const int start = group->start, n = group->end - group->start;
@@ -1030,7 +1014,6 @@ static void aero_apply(const mjModel* m, mjData* d, int instance, const Aero* ae
       if (state) geom_rates(state, group->slot, mode, d->time, v_geom, w_geom, rate);
       // the whole relative velocity counts: v_g + w_g x c per panel
       sheet_group(aero, group, v_geom, w_geom, state ? rate : NULL);
-      sheet_forces(aero, group);
       sum_forces(aero, group->end - group->start, force, torque);
     } else {
       eq1_group(aero, group, k, v_geom, w_geom, force, torque);

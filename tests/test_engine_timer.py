@@ -62,17 +62,8 @@ def test_a_flight_is_the_same_to_the_bit_with_or_without_the_timer():
     run_config = config.from_dict({"flight": {"duration_s": 0.05}})
     butterfly, curve = experiments.build(run_config)
     flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
-    m = butterfly.model
-    data = mujoco.MjData(m)
-    data.qpos[:], data.qvel[:] = flights.initial_qpos(), flights.initial_qvel()
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.empty(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, data, state, spec)
-    nstep = run_config.flight.nstep
-    t = np.arange(nstep) * run_config.flight.dt_s
-    control = np.zeros((1, nstep, m.nu))
-    control[0][:, butterfly.flap_ctrl] = butterfly.servo.feedforward(
-        curve.angle(t), curve.rate(t), curve.acceleration(t))[:, None]
+    m, data = butterfly.model, mujoco.MjData(butterfly.model)
+    state, control = flights.rollout_inputs()
     timed, _ = rollout.rollout(m, data, state[None], control)
     with engine_timer.off():
         untimed, _ = rollout.rollout(m, data, state[None], control)

@@ -221,3 +221,25 @@ def test_time_steps_outside_the_bounds_are_refused(dt):
     params = dataclasses.replace(SHORT, dt_s=dt, control_dt_s=dt, record_dt_s=dt)
     with pytest.raises(simulation.SimulationError, match=r"flight.dt_s must be in \[1e-06, 0.01\]"):
         params.validate()
+
+
+def test_rollout_inputs_fly_the_flapping_only_flight_of_run():
+    """mujoco.rollout of rollout_inputs() is Flights.run's flight without a
+    controller, sample for sample."""
+    import mujoco
+    from mujoco import rollout
+
+    from papilio import config, experiments
+
+    run_config = config.from_dict({"flight": {"duration_s": 0.02, "record_dt_s": 1e-3,
+                                              "altitude_limit_m": 1e9}})
+    butterfly, curve = experiments.build(run_config)
+    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    state, control = flights.rollout_inputs()
+    assert control.shape == (1, run_config.flight.nstep, butterfly.model.nu)
+    states, _ = rollout.rollout(butterfly.model, mujoco.MjData(butterfly.model), state[None],
+                                control)
+    record = flights.run(1)
+    every = round(1e-3 / run_config.flight.dt_s)
+    qpos = states[0, every - 1::every, 1:1 + butterfly.model.nq]  # state: time, qpos, ...
+    np.testing.assert_allclose(qpos, record.qpos[0, 1:], rtol=0, atol=1e-12)

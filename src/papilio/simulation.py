@@ -408,6 +408,20 @@ class Flights:
         qvel[dof] = self.curve.rate(0.0)
         return qvel
 
+    def rollout_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The flapping-only flight as ``mujoco.rollout.rollout``'s inputs: the
+        start's full physics state (mjSTATE_FULLPHYSICS) and (1, nstep, nu)
+        controls, every step's flapping servo command and feathering 0."""
+        model, b = self.butterfly.model, self.butterfly
+        data = mujoco.MjData(model)
+        data.qpos[:], data.qvel[:] = self.initial_qpos(), self.initial_qvel()
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        state = np.empty(mujoco.mj_stateSize(model, spec))
+        mujoco.mj_getState(model, data, state, spec)
+        control = np.zeros((1, self.params.nstep, model.nu))
+        control[0][:, b.flap_ctrl] = self._commands.flap(0, self.params.nstep)[:, None]
+        return state, control
+
     def start_qvel(self, n: int, start_velocity_m_s: np.ndarray | None = None) -> np.ndarray:
         """(n, nv) qvel at the start of n flights, each with its own initial
         velocity of the body (start_velocity_m_s, (n, 3) m/s) if given."""

@@ -16,12 +16,16 @@ In one process, alternating (best of --repeat each):
     fast         compiled, in the preset's fast mode (papilio.fast);
   a worst-case generation: 20 such flights on all cores, python, compiled
   and fast;
+  each step's cost against the untimed bare step, at the paper's dt and
+  in fast mode: bare + aero and the compiled butterfly (papilio model
+  --weights) against bare, in blocks of 2 400 steps interleaved round by round,
+  whose median ratio a noisy host moves less than it moves whole flights;
   a CMA-ES generation of 256 networks in fast mode, with the band on (as
   in an optimisation).
 
 Run:
 
-    .venv/bin/python benchmarks/compiled_speed.py [--repeat 3] [--json FILE]
+    .venv/bin/python benchmarks/compiled_speed.py [--repeat 3] [--json FILE] [--steps-only]
 """
 
 import argparse
@@ -89,6 +93,65 @@ def bare(run_config: config.RunConfig, with_aero: bool, timed: bool = False) -> 
         return time.perf_counter() - start
 
 
+def step_ratios(run_config: config.RunConfig, weights: np.ndarray, block_steps: int = 2400,
+                rounds: int = 60) -> dict[str, dict[str, float]]:
+    """Each step's cost against MuJoCo's untimed bare step, from short interleaved blocks.
+
+    Each round runs block_steps steps through mujoco.rollout from the same start for
+    each of three models in turn: bare (no papilio.aero, commands precomputed), bare +
+    aero, and the compiled butterfly (papilio.drive with weights, papilio model
+    --weights). A noisy host slows the three alike within a round, so the median of the
+    rounds' ratios holds where the best of whole flights drifts. The blocks have the same
+    number of steps at any dt, so that each rollout call's fixed cost weighs the same.
+
+    Returns, per model: the median ratio to bare and its quartiles, and the fastest
+    block's time per step, us.
+    """
+    butterfly, curve = experiments.build(run_config)
+    vacuum = model.build(run_config.butterfly, run_config.aero, run_config.servo,
+                         timestep_s=run_config.flight.dt_s, with_plugin=False)
+    nstep = block_steps
+    runs = {}
+    for name, butterfly_ in (("bare", vacuum), ("bare_aero", butterfly)):
+        flights = simulation.Flights(butterfly_, curve, run_config.flight, nthread=1)
+        state, control = flights.rollout_inputs()
+        runs[name] = (butterfly_.model, state, control[:, :nstep])
+    standalone = drive.standalone(butterfly, curve, run_config, weights).model
+    data = mujoco.MjData(standalone)
+    mujoco.mj_resetDataKeyframe(standalone, data, 0)
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(standalone, full))
+    mujoco.mj_getState(standalone, data, state, full)
+    runs["compiled"] = (standalone, state, None)
+    walls = {name: [] for name in runs}
+    with engine_timer.off():
+        for _ in range(rounds):
+            for name, (m, state, control) in runs.items():
+                data = mujoco.MjData(m)
+                start = time.perf_counter()
+                rollout.rollout(m, data, state[None], control, nstep=nstep)
+                walls[name].append((time.perf_counter() - start) / nstep)
+    bare_ = np.array(walls["bare"])
+    out = {}
+    for name, values in walls.items():
+        ratio = np.array(values) / bare_
+        out[name] = {"median_ratio": float(np.median(ratio)),
+                     "quartiles": [float(np.percentile(ratio, 25)),
+                                   float(np.percentile(ratio, 75))],
+                     "fastest_us_per_step": float(min(values) * 1e6)}
+    return out
+
+
+def print_ratios(ratios: dict[str, dict[str, dict[str, float]]]) -> None:
+    for mode, table in ratios.items():
+        print(f"each step against the untimed bare step, {mode} dt (median of interleaved"
+              " blocks of 2 400 steps, quartiles):")
+        for name, row in table.items():
+            low, high = row["quartiles"]
+            print(f"  {name:10s} {row['median_ratio']:5.3f}x ({low:5.3f}-{high:5.3f})"
+                  f"  fastest block {row['fastest_us_per_step']:5.2f} us/step")
+
+
 def python_path(run_config: config.RunConfig, weights: np.ndarray, nthread: int) -> float:
     butterfly, curve = experiments.build(run_config)
     flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread)
@@ -127,11 +190,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--json")
+    parser.add_argument("--steps-only", action="store_true",
+                        help="only each step's cost against the bare step (seconds, not minutes)")
     args = parser.parse_args()
     paper = worst_case(config.from_dict({}))
     quick = worst_case(fast.apply(config.from_dict({})))
     rng = np.random.default_rng(0)
     one, twenty = rng.uniform(-1, 1, (1, 25)), rng.uniform(-1, 1, (20, 25))
+    if args.steps_only:
+        ticks = cpu_ticks()
+        ratios = {"paper": step_ratios(paper, one[0]), "fast": step_ratios(quick, one[0])}
+        print_ratios(ratios)
+        print(f"CPU time stolen by the host: {steal_share(ticks) or 0:.0%}")
+        if args.json:
+            with open(args.json, "w") as file:
+                json.dump({"date": time.strftime("%Y-%m-%d"), "step_ratio": ratios}, file,
+                          indent=2)
+        return
     single = {"bare_timed": lambda: bare(paper, False, timed=True),
               "bare": lambda: bare(paper, False), "bare_aero": lambda: bare(paper, True),
               "python": lambda: python_path(paper, one, 1),
@@ -149,6 +224,7 @@ def main() -> None:
         for name, run in generation.items():
             walls[f"generation_{name}"].append(run())
     best = {name: min(values) for name, values in walls.items()}
+    ratios = {"paper": step_ratios(paper, one[0]), "fast": step_ratios(quick, one[0])}
     steal = steal_share(ticks)
     cma_config = fast.apply(config.from_dict({"optimize": {"optimizer": "cmaes"}}))
     cma_wall, cma_steps = cmaes_generation(cma_config, 256)
@@ -157,6 +233,7 @@ def main() -> None:
                f" {os.cpu_count()} CPUs", "mujoco": mujoco.__version__,
                "repeat": args.repeat, "paper_steps": steps, "cpu_steal_share": steal,
                "fast_dt_s": quick.flight.dt_s, "best_wall_s": best, "all_wall_s": walls,
+               "step_ratio": ratios,
                "cmaes256_generation_wall_s": cma_wall, "cmaes256_generation_steps": cma_steps}
     print(f"10 s flight, paper model, paper network, one thread (best of {args.repeat}):")
     for name in single:
@@ -168,6 +245,7 @@ def main() -> None:
         wall = best[f"generation_{name}"]
         print(f"  {name:10s} {wall:7.3f} s  {best['generation_python'] / wall:5.2f}x faster"
               " than python")
+    print_ratios(ratios)
     if steal is not None:
         print(f"CPU time stolen by the host during the flights and generations: {steal:.0%}")
     print(f"CMA-ES generation of 256 in fast mode (band on): {cma_wall:.2f} s,"

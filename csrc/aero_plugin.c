@@ -107,6 +107,18 @@
 #define IVDEP
 #endif
 
+// The panel loops also in an AVX2 version, which the loader picks where the CPU has
+// it (x86-64 Linux). AVX2 without FMA, and no contraction (-ffp-contract=off), does the
+// same operations in the same order on twice the panels at once: the same bits.
+#if defined(__x86_64__) && defined(__linux__) && defined(__has_attribute)
+#if __has_attribute(target_clones)
+#define PANEL_LOOPS __attribute__((target_clones("avx2", "default")))
+#endif
+#endif
+#ifndef PANEL_LOOPS
+#define PANEL_LOOPS
+#endif
+
 #define THIN_RATIO 0.1
 #define DEFAULT_RHO 1.28
 #define DEFAULT_CD 2.2
@@ -725,7 +737,7 @@ static inline void coefficients(const double* table, double t, double* cl, doubl
 // edge-on (v_n = 0: no side) or face-on (v_t = 0: no direction);
 // drag = -1/2 rho dA C_D s v; rotational = -C_rot rho c dA s (w . (n x v)) / |v_t| n;
 // added mass = -(pi/4) rho c dA (rate . (n, c x n)) n.
-static void sheet_group(const Aero* aero, const Group* group, const double vg[3],
+PANEL_LOOPS static void sheet_group(const Aero* aero, const Group* group, const double vg[3],
                         const double wg[3], const double* rate) {
   const int start = group->start, n = group->end - group->start;
   double* const* S = aero->sheet;
@@ -914,7 +926,7 @@ static void add_body_wrench(const mjModel* m, const mjData* d, int b,
 
 // force += sum of S_F*[0..n), torque += sum of S_T*[0..n), in panel order
 // (a sum is not reordered, so that its bits stay those of a plain loop).
-static void sum_forces(const Aero* aero, int n, double force[3], double torque[3]) {
+PANEL_LOOPS static void sum_forces(const Aero* aero, int n, double force[3], double torque[3]) {
   double* const* S = aero->sheet;
   const double* restrict fx = S[S_FX];
   const double* restrict fy = S[S_FY];
@@ -942,7 +954,7 @@ static void sum_forces(const Aero* aero, int n, double force[3], double torque[3
 // the panels in order, as sum_forces does. The products are formed inside the
 // sum rather than stored first: storing six per panel made the air 5-15 %
 // dearer. k = rho cd / 2.
-static void eq1_group(const Aero* aero, const Group* group, double k, const double vg[3],
+PANEL_LOOPS static void eq1_group(const Aero* aero, const Group* group, double k, const double vg[3],
                       const double wg[3], double force[3], double torque[3]) {
   const int start = group->start, n = group->end - group->start;
   double* const* S = aero->sheet;

@@ -77,6 +77,8 @@
 //   shear "ux uy uz z_ref z0": the log law's velocity at height z_ref above
 //         the ground z = 0 (m/s, world; m) and its roughness length z0 (m)
 //                                               default none
+//   loops "auto" or "portable": which build of the panel loops runs; auto takes
+//         the AVX2 one where the CPU has it (the same bits)  default auto
 // The wind, gust, turbulence and shear add up (wind.h). Each body's panels
 // feel the air's velocity at the body's frame origin at the step's time.
 //
@@ -107,16 +109,20 @@
 #define IVDEP
 #endif
 
-// The panel loops also in an AVX2 version, which the loader picks where the CPU has
-// it (x86-64 Linux). AVX2 without FMA, and no contraction (-ffp-contract=off), does the
-// same operations in the same order on twice the panels at once: the same bits.
-#if defined(__x86_64__) && defined(__linux__) && defined(__has_attribute)
-#if __has_attribute(target_clones)
-#define PANEL_LOOPS __attribute__((target_clones("avx2", "default")))
+// The panel loops come in two builds: the portable one (on x86-64, SSE2: two panels
+// at a time) and, on x86-64 Linux with GCC or Clang, one for AVX2 (four at a time), which
+// an instance runs where the CPU has it (config "loops"). Without FMA and without
+// contraction (-ffp-contract=off) both do the same operations in the same order: the
+// same bits. Each loop's body is written once and inlined into both builds.
+#if defined(__x86_64__) && defined(__linux__) && defined(__GNUC__)
+#define HAVE_AVX2_LOOPS 1
+#else
+#define HAVE_AVX2_LOOPS 0
 #endif
-#endif
-#ifndef PANEL_LOOPS
-#define PANEL_LOOPS
+#if defined(__GNUC__)
+#define LOOP_BODY static inline __attribute__((always_inline))
+#else
+#define LOOP_BODY static inline
 #endif
 
 #define THIN_RATIO 0.1
@@ -181,6 +187,9 @@ enum {
   NSHEET
 };
 
+typedef struct PanelLoops PanelLoops;
+static const PanelLoops* read_loops(const mjModel* m, int instance);
+
 // Per-mjData instance data: the config and the panel table, built by init().
 typedef struct {
   int model;        // MODEL_*
@@ -204,12 +213,13 @@ typedef struct {
   Group* group;
   double* wrench;   // per body: force (3), torque about its origin (3); scratch
   double* sheet[NSHEET];  // per panel: geometry, then scratch (S_*)
+  const PanelLoops* loops;  // the build of the panel loops that it runs
 } Aero;
 
 static const char* kAttributes[] = {
     "model", "rho",  "cd",         "wind",           "lift",           "drag",
     "rotational", "crot", "added_mass", "chord", "gust", "gust_time", "gust_velocity",
-    "turbulence", "turbulence_seed", "turbulence_modes", "shear"};
+    "turbulence", "turbulence_seed", "turbulence_modes", "shear", "loops"};
 
 // ---------------------------------------------------------------- config
 
@@ -521,7 +531,8 @@ static Aero* aero_build(const mjModel* m, int instance) {
   aero->model = read_model(m, instance);
   aero->rotational = read_switch(m, instance, "rotational");
   aero->added_mass = read_switch(m, instance, "added_mass");
-  if (aero->model < 0 || aero->rotational < 0 || aero->added_mass < 0 ||
+  aero->loops = read_loops(m, instance);
+  if (aero->model < 0 || aero->rotational < 0 || aero->added_mass < 0 || !aero->loops ||
       read_numbers(m, instance, "crot", &aero->crot, 1) ||
       read_numbers(m, instance, "chord", &aero->chord, 1) ||
       read_numbers(m, instance, "rho", &aero->rho, 1) ||
@@ -712,7 +723,7 @@ static inline double eq1(double k, double area, int two_sided, double v_n) {
 }
 
 // C_L and C_D at t = tan(a/2) in [0, 1], from the table.
-static inline void coefficients(const double* table, double t, double* cl, double* cdrag) {
+LOOP_BODY void coefficients(const double* table, double t, double* cl, double* cdrag) {
   double u = t * TABLE_N;
   int i = (int)u;
   if (i > TABLE_N - 1) i = TABLE_N - 1;
@@ -737,8 +748,8 @@ static inline void coefficients(const double* table, double t, double* cl, doubl
 // edge-on (v_n = 0: no side) or face-on (v_t = 0: no direction);
 // drag = -1/2 rho dA C_D s v; rotational = -C_rot rho c dA s (w . (n x v)) / |v_t| n;
 // added mass = -(pi/4) rho c dA (rate . (n, c x n)) n.
-PANEL_LOOPS static void sheet_group(const Aero* aero, const Group* group, const double vg[3],
-                        const double wg[3], const double* rate) {
+LOOP_BODY void sheet_group_body(const Aero* aero, const Group* group, const double vg[3],
+                                const double wg[3], const double* rate) {
   const int start = group->start, n = group->end - group->start;
   double* const* S = aero->sheet;
   const double* restrict cx = S[S_CX] + start;
@@ -926,7 +937,8 @@ static void add_body_wrench(const mjModel* m, const mjData* d, int b,
 
 // force += sum of S_F*[0..n), torque += sum of S_T*[0..n), in panel order
 // (a sum is not reordered, so that its bits stay those of a plain loop).
-PANEL_LOOPS static void sum_forces(const Aero* aero, int n, double force[3], double torque[3]) {
+LOOP_BODY void sum_forces_body(const Aero* aero, int n, double force[3],
+                               double torque[3]) {
   double* const* S = aero->sheet;
   const double* restrict fx = S[S_FX];
   const double* restrict fy = S[S_FY];
@@ -954,8 +966,9 @@ PANEL_LOOPS static void sum_forces(const Aero* aero, int n, double force[3], dou
 // the panels in order, as sum_forces does. The products are formed inside the
 // sum rather than stored first: storing six per panel made the air 5-15 %
 // dearer. k = rho cd / 2.
-PANEL_LOOPS static void eq1_group(const Aero* aero, const Group* group, double k, const double vg[3],
-                      const double wg[3], double force[3], double torque[3]) {
+LOOP_BODY void eq1_group_body(const Aero* aero, const Group* group, double k,
+                              const double vg[3], const double wg[3], double force[3],
+                              double torque[3]) {
   const int start = group->start, n = group->end - group->start;
   double* const* S = aero->sheet;
   const double* restrict nx = S[S_NX] + start;
@@ -988,6 +1001,65 @@ PANEL_LOOPS static void eq1_group(const Aero* aero, const Group* group, double k
   }
   force[0] = f0, force[1] = f1, force[2] = f2;
   torque[0] = t0, torque[1] = t1, torque[2] = t2;
+}
+
+// One build of the panel loops (HAVE_AVX2_LOOPS), each a copy of the bodies above.
+struct PanelLoops {
+  const char* name;
+  void (*sheet_group)(const Aero* aero, const Group* group, const double vg[3],
+                      const double wg[3], const double* rate);
+  void (*sum_forces)(const Aero* aero, int n, double force[3], double torque[3]);
+  void (*eq1_group)(const Aero* aero, const Group* group, double k, const double vg[3],
+                    const double wg[3], double force[3], double torque[3]);
+};
+
+static void sheet_group_portable(const Aero* aero, const Group* group, const double vg[3],
+                                 const double wg[3], const double* rate) {
+  sheet_group_body(aero, group, vg, wg, rate);
+}
+static void sum_forces_portable(const Aero* aero, int n, double force[3], double torque[3]) {
+  sum_forces_body(aero, n, force, torque);
+}
+static void eq1_group_portable(const Aero* aero, const Group* group, double k,
+                               const double vg[3], const double wg[3], double force[3],
+                               double torque[3]) {
+  eq1_group_body(aero, group, k, vg, wg, force, torque);
+}
+static const PanelLoops kPortableLoops = {"portable", sheet_group_portable,
+                                          sum_forces_portable, eq1_group_portable};
+
+#if HAVE_AVX2_LOOPS
+#define AVX2 __attribute__((target("avx2")))
+AVX2 static void sheet_group_avx2(const Aero* aero, const Group* group, const double vg[3],
+                                  const double wg[3], const double* rate) {
+  sheet_group_body(aero, group, vg, wg, rate);
+}
+AVX2 static void sum_forces_avx2(const Aero* aero, int n, double force[3], double torque[3]) {
+  sum_forces_body(aero, n, force, torque);
+}
+AVX2 static void eq1_group_avx2(const Aero* aero, const Group* group, double k,
+                                const double vg[3], const double wg[3], double force[3],
+                                double torque[3]) {
+  eq1_group_body(aero, group, k, vg, wg, force, torque);
+}
+static const PanelLoops kAvx2Loops = {"avx2", sheet_group_avx2, sum_forces_avx2,
+                                      eq1_group_avx2};
+#endif
+
+// The "loops" attribute: "auto" (or absent) runs the AVX2 build where the CPU has it,
+// "portable" the portable one; NULL (with a warning) for anything else.
+static const PanelLoops* read_loops(const mjModel* m, int instance) {
+  const char* text = mj_getPluginConfig(m, instance, "loops");
+  int portable = text && strcmp(text, "portable") == 0;
+  if (text && text[0] && !portable && strcmp(text, "auto") != 0) {
+    mju_warning("papilio.aero: config 'loops' must be auto or portable, got '%s'", text);
+    return NULL;
+  }
+#if HAVE_AVX2_LOOPS
+  __builtin_cpu_init();
+  if (!portable && __builtin_cpu_supports("avx2")) return &kAvx2Loops;
+#endif
+  return &kPortableLoops;
 }
 
 // Apply every panel's force to qfrc_passive, as one wrench per body.
@@ -1025,10 +1097,10 @@ static void aero_apply(const mjModel* m, mjData* d, int instance, const Aero* ae
       double rate[6] = {0, 0, 0, 0, 0, 0};
       if (state) geom_rates(state, group->slot, mode, d->time, v_geom, w_geom, rate);
       // the whole relative velocity counts: v_g + w_g x c per panel
-      sheet_group(aero, group, v_geom, w_geom, state ? rate : NULL);
-      sum_forces(aero, group->end - group->start, force, torque);
+      aero->loops->sheet_group(aero, group, v_geom, w_geom, state ? rate : NULL);
+      aero->loops->sum_forces(aero, group->end - group->start, force, torque);
     } else {
-      eq1_group(aero, group, k, v_geom, w_geom, force, torque);
+      aero->loops->eq1_group(aero, group, k, v_geom, w_geom, force, torque);
     }
     // to the world frame, torque about the body origin: R tau + arm x R F
     const double* R = d->geom_xmat + 9 * group->geom;
@@ -1074,7 +1146,7 @@ static void aero_rows(const mjModel* m, const mjData* d, int instance, const Aer
       for (int j = 0; j < 6; j++) rate[j] = state[2 + NSLOT_STATE * group->slot + 6 + j];
     }
     int sheet = aero->model == MODEL_QUASISTEADY && group->two_sided;
-    if (sheet) sheet_group(aero, group, v_geom, w_geom, state ? rate : NULL);
+    if (sheet) aero->loops->sheet_group(aero, group, v_geom, w_geom, state ? rate : NULL);
     double* const* S = aero->sheet;
     for (int p = group->start; p < group->end; p++) {
       const Panel* panel = aero->panel + p;
@@ -1202,6 +1274,14 @@ PAPILIO_EXPORT int papilio_aero_wind(const mjModel* m, const mjData* d, int inst
 PAPILIO_EXPORT void papilio_wind_modes(double sigma, double length, double seed, int nmode,
                                        double* mode) {
   wind_modes(sigma, length, (uint64_t)seed, nmode, mode);
+}
+
+// The build of the panel loops that instance of d runs ("avx2" or "portable"),
+// or NULL if it is not a papilio.aero instance.
+PAPILIO_EXPORT const char* papilio_aero_loops(const mjModel* m, const mjData* d,
+                                              int instance) {
+  if (papilio_aero_npanel(m, d, instance) < 0) return NULL;
+  return ((const Aero*)d->plugin_data[instance])->loops->name;
 }
 
 // Columns of a row of papilio_aero_panels (Python sizes its buffer with it).

@@ -53,6 +53,8 @@ def library() -> ctypes.CDLL:
     lib.papilio_aero_panels.restype = ctypes.c_int
     lib.papilio_aero_panels.argtypes = [
             ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+    lib.papilio_aero_loops.restype = ctypes.c_char_p
+    lib.papilio_aero_loops.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
     lib.papilio_drive_curve.restype = ctypes.c_int
     lib.papilio_drive_curve.argtypes = [
             ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_void_p]

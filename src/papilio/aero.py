@@ -192,6 +192,19 @@ class PanelForces:
         return total
 
 
+def panel_loops(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[str, ...]:
+    """The build of the panel loops that each papilio.aero instance of data runs:
+    'avx2' (config loops = 'auto', the default, on a CPU with AVX2) or 'portable'.
+    Both give the same bits; the AVX2 build is the faster."""
+    lib = _native.library()
+    names = [lib.papilio_aero_loops(model._address, data._address, instance)
+             for instance in range(model.nplugin)]
+    found = tuple(name.decode() for name in names if name is not None)
+    if not found:
+        raise AeroError(f"the model has no {PLUGIN_NAME} instance")
+    return found
+
+
 def panel_forces(model: mujoco.MjModel, data: mujoco.MjData) -> PanelForces:
     """The force on every panel of every papilio.aero instance, for data's state.
 

@@ -1,0 +1,76 @@
+"""papilio.aero's two builds of its panel loops, portable and AVX2, give the same bits.
+
+The AVX2 build (config loops = "auto", the default, on a CPU that has AVX2) does the
+portable build's operations in the same order on four panels at a time; these tests fly
+both side by side and compare every number.
+"""
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+from mujoco import rollout
+
+from papilio import aero, config, experiments, simulation
+
+CASES = {
+    "ooe2009, eq. 1": {},
+    "swallowtail, quasisteady": {"preset": "swallowtail"},
+    "swallowtail, rotational": {"preset": "swallowtail", "aero": {"rotational": True}},
+    # added mass needs a wing heavier than the air it carries (model.build checks)
+    "ooe2009, quasisteady with added mass": {
+        "aero": {"model": "quasisteady", "added_mass": True},
+        "butterfly": {"wing_mass_kg": 1e-4}},
+}
+DURATION_S = 0.3
+FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def with_loops(spec: mujoco.MjSpec, loops: str) -> mujoco.MjModel:
+    """spec compiled with config loops = loops on its papilio.aero instance."""
+    spec = spec.copy()
+    for plugin in spec.plugins:
+        if plugin.plugin_name == aero.PLUGIN_NAME:
+            plugin.config = {**plugin.config, "loops": loops}
+    return spec.compile()
+
+
+def loops_of(model: mujoco.MjModel) -> tuple[str, ...]:
+    return aero.panel_loops(model, mujoco.MjData(model))
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_avx2_and_portable_loops_fly_the_same_bits(case):
+    run_config = config.from_dict(CASES[case])
+    run_config = dataclasses.replace(
+        run_config, flight=dataclasses.replace(run_config.flight, duration_s=DURATION_S))
+    butterfly, curve = experiments.build(run_config)
+    auto, portable = with_loops(butterfly.spec, "auto"), with_loops(butterfly.spec, "portable")
+    assert loops_of(portable) == ("portable",)
+    if loops_of(auto) != ("avx2",):
+        pytest.skip("this CPU has no AVX2: both would run the portable loops")
+    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    state, control = flights.rollout_inputs()
+    nstep = run_config.flight.nstep
+    ends = []
+    for model in (auto, portable):
+        states, _ = rollout.rollout(model, mujoco.MjData(model), state[None], control,
+                                    nstep=nstep)
+        ends.append(states[0, -1])
+        data = mujoco.MjData(model)
+        mujoco.mj_setState(model, data, states[0, -2], FULL)
+        ends.append(aero.panel_forces(model, data))
+    flown, flown_portable = ends[0], ends[2]
+    assert np.all(np.isfinite(flown))
+    assert np.linalg.norm(flown[1:4] - state[1:4]) > 1e-3  # it moved
+    np.testing.assert_array_equal(flown, flown_portable)
+    for field in dataclasses.fields(aero.PanelForces):
+        np.testing.assert_array_equal(getattr(ends[1], field.name),
+                                      getattr(ends[3], field.name), err_msg=field.name)
+
+
+def test_a_bad_loops_value_names_the_key():
+    butterfly, _ = experiments.build(config.from_dict({}))
+    with pytest.raises(ValueError, match="config 'loops' must be auto or portable, got 'fast'"):
+        mujoco.MjData(with_loops(butterfly.spec, "fast"))

@@ -74,3 +74,26 @@ def test_a_bad_loops_value_names_the_key():
     butterfly, _ = experiments.build(config.from_dict({}))
     with pytest.raises(ValueError, match="config 'loops' must be auto or portable, got 'fast'"):
         mujoco.MjData(with_loops(butterfly.spec, "fast"))
+
+
+def test_a_plugin_library_from_other_sources_is_refused_with_what_to_do(monkeypatch):
+    """A library that lacks one of papilio's exports (built from older sources) stops
+    the import with a message that says to reinstall, not a bare ctypes error."""
+    import ctypes
+
+    from papilio import _native
+
+    class Stale:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def __getattr__(self, name):
+            if name == "papilio_aero_loops":
+                raise AttributeError(f"undefined symbol: {name}")
+            return type("Function", (), {})()
+
+    monkeypatch.setattr(_native, "_library", None)
+    monkeypatch.setattr(ctypes, "CDLL", Stale)
+    with pytest.raises(ImportError, match="does not match its Python .*papilio_aero_loops.*"
+                                          "reinstall papilio with 'pip install .'"):
+        _native.library()

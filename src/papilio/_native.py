@@ -46,25 +46,29 @@ def library() -> ctypes.CDLL:
                 f"papilio's compiled plugin {path} is missing: reinstall papilio with"
                 " 'pip install .' so that it is built")
     lib = ctypes.CDLL(str(path))
-    lib.papilio_aero_header_version.restype = ctypes.c_int
-    lib.papilio_aero_ncol.restype = ctypes.c_int
-    lib.papilio_aero_npanel.restype = ctypes.c_int
-    lib.papilio_aero_npanel.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
-    lib.papilio_aero_panels.restype = ctypes.c_int
-    lib.papilio_aero_panels.argtypes = [
-            ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
-    lib.papilio_aero_loops.restype = ctypes.c_char_p
-    lib.papilio_aero_loops.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
-    lib.papilio_drive_curve.restype = ctypes.c_int
-    lib.papilio_drive_curve.argtypes = [
-            ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_void_p]
-    lib.papilio_drive_weights_offset.restype = ctypes.c_int
-    lib.papilio_aero_wind.restype = ctypes.c_int
-    lib.papilio_aero_wind.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
-                                      ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p]
-    lib.papilio_wind_modes.restype = None
-    lib.papilio_wind_modes.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_double,
-                                       ctypes.c_int, ctypes.c_void_p]
+    try:
+        lib.papilio_aero_header_version.restype = ctypes.c_int
+        lib.papilio_aero_ncol.restype = ctypes.c_int
+        lib.papilio_aero_npanel.restype = ctypes.c_int
+        lib.papilio_aero_npanel.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+        lib.papilio_aero_panels.restype = ctypes.c_int
+        lib.papilio_aero_panels.argtypes = [
+                ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+        lib.papilio_aero_loops.restype = ctypes.c_char_p
+        lib.papilio_aero_loops.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+        lib.papilio_drive_curve.restype = ctypes.c_int
+        lib.papilio_drive_curve.argtypes = [
+                ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_void_p]
+        lib.papilio_drive_weights_offset.restype = ctypes.c_int
+        lib.papilio_aero_wind.restype = ctypes.c_int
+        lib.papilio_aero_wind.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+                                          ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p]
+        lib.papilio_wind_modes.restype = None
+        lib.papilio_wind_modes.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                           ctypes.c_int, ctypes.c_void_p]
+    except AttributeError as error:  # a library built from other sources
+        raise ImportError(f"papilio's compiled plugin {path} does not match its Python"
+                          f" ({error}): reinstall papilio with 'pip install .'") from None
     _library = lib
     return lib
 

@@ -963,7 +963,7 @@ LOOP_BODY void sum_forces_body(const Aero* aero, int n, double force[3],
 // Eq. 1 on every panel of group, moving with the geom frame's v_g and w_g
 // (relative to the air; geom frame): v_n = v_g . n + w_g . (c x n), its
 // strength s (eq1) into S_FX, then force += s n and torque += s (c x n) over
-// the panels in order, as sum_forces does. The products are formed inside the
+// the panels in order, as sum_forces_body does. The products are formed inside the
 // sum rather than stored first: storing six per panel made the air 5-15 %
 // dearer. k = rho cd / 2.
 LOOP_BODY void eq1_group_body(const Aero* aero, const Group* group, double k,

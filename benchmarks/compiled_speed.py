@@ -93,8 +93,13 @@ def bare(run_config: config.RunConfig, with_aero: bool, timed: bool = False) -> 
         return time.perf_counter() - start
 
 
-def step_ratios(run_config: config.RunConfig, weights: np.ndarray, block_steps: int = 2400,
-                rounds: int = 60) -> dict[str, dict[str, float]]:
+BLOCK_STEPS = 2400
+"""Steps of each block of step_ratios (0.2 s at the paper's dt, 0.8 s in fast mode)."""
+
+
+def step_ratios(run_config: config.RunConfig, weights: np.ndarray,
+                block_steps: int = BLOCK_STEPS, rounds: int = 60
+                ) -> dict[str, dict[str, float]]:
     """Each step's cost against MuJoCo's untimed bare step, from short interleaved blocks.
 
     Each round runs block_steps steps through mujoco.rollout from the same start for
@@ -110,12 +115,11 @@ def step_ratios(run_config: config.RunConfig, weights: np.ndarray, block_steps: 
     butterfly, curve = experiments.build(run_config)
     vacuum = model.build(run_config.butterfly, run_config.aero, run_config.servo,
                          timestep_s=run_config.flight.dt_s, with_plugin=False)
-    nstep = block_steps
     runs = {}
     for name, butterfly_ in (("bare", vacuum), ("bare_aero", butterfly)):
         flights = simulation.Flights(butterfly_, curve, run_config.flight, nthread=1)
         state, control = flights.rollout_inputs()
-        runs[name] = (butterfly_.model, state, control[:, :nstep])
+        runs[name] = (butterfly_.model, state, control[:, :block_steps])
     standalone = drive.standalone(butterfly, curve, run_config, weights).model
     data = mujoco.MjData(standalone)
     mujoco.mj_resetDataKeyframe(standalone, data, 0)
@@ -129,8 +133,8 @@ def step_ratios(run_config: config.RunConfig, weights: np.ndarray, block_steps: 
             for name, (m, state, control) in runs.items():
                 data = mujoco.MjData(m)
                 start = time.perf_counter()
-                rollout.rollout(m, data, state[None], control, nstep=nstep)
-                walls[name].append((time.perf_counter() - start) / nstep)
+                rollout.rollout(m, data, state[None], control, nstep=block_steps)
+                walls[name].append((time.perf_counter() - start) / block_steps)
     bare_ = np.array(walls["bare"])
     out = {}
     for name, values in walls.items():
@@ -145,7 +149,7 @@ def step_ratios(run_config: config.RunConfig, weights: np.ndarray, block_steps: 
 def print_ratios(ratios: dict[str, dict[str, dict[str, float]]]) -> None:
     for mode, table in ratios.items():
         print(f"each step against the untimed bare step, {mode} dt (median of interleaved"
-              " blocks of 2 400 steps, quartiles):")
+              f" blocks of {BLOCK_STEPS} steps, quartiles):")
         for name, row in table.items():
             low, high = row["quartiles"]
             print(f"  {name:10s} {row['median_ratio']:5.3f}x ({low:5.3f}-{high:5.3f})"

@@ -122,7 +122,7 @@ def step_ratios(run_config: config.RunConfig, weights: np.ndarray,
         runs[name] = (butterfly_.model, state, control[:, :block_steps])
     standalone = drive.standalone(butterfly, curve, run_config, weights).model
     data = mujoco.MjData(standalone)
-    mujoco.mj_resetDataKeyframe(standalone, data, 0)
+    mujoco.mj_resetDataKeyframe(standalone, data, standalone.key("start").id)
     full = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state = np.empty(mujoco.mj_stateSize(standalone, full))
     mujoco.mj_getState(standalone, data, state, full)

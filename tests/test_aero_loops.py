@@ -53,21 +53,21 @@ def test_the_avx2_and_portable_loops_fly_the_same_bits(case):
     flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
     state, control = flights.rollout_inputs()
     nstep = run_config.flight.nstep
-    ends = []
-    for model in (auto, portable):
+    def fly(model: mujoco.MjModel) -> tuple[np.ndarray, aero.PanelForces]:
+        """The final state, and every panel's force one step before it."""
         states, _ = rollout.rollout(model, mujoco.MjData(model), state[None], control,
                                     nstep=nstep)
-        ends.append(states[0, -1])
         data = mujoco.MjData(model)
         mujoco.mj_setState(model, data, states[0, -2], FULL)
-        ends.append(aero.panel_forces(model, data))
-    flown, flown_portable = ends[0], ends[2]
+        return states[0, -1], aero.panel_forces(model, data)
+
+    (flown, panels), (flown_portable, panels_portable) = fly(auto), fly(portable)
     assert np.all(np.isfinite(flown))
     assert np.linalg.norm(flown[1:4] - state[1:4]) > 1e-3  # it moved
     np.testing.assert_array_equal(flown, flown_portable)
     for field in dataclasses.fields(aero.PanelForces):
-        np.testing.assert_array_equal(getattr(ends[1], field.name),
-                                      getattr(ends[3], field.name), err_msg=field.name)
+        np.testing.assert_array_equal(getattr(panels, field.name),
+                                      getattr(panels_portable, field.name), err_msg=field.name)
 
 
 def test_a_bad_loops_value_names_the_key():

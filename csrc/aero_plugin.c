@@ -131,6 +131,7 @@
 #define DEFAULT_CROT (0.5 * mjPI)
 #define TABLE_N 1024    // cubic pieces of C_L and C_D over t = tan(a/2) in [0, 1]
 #define NSLOT_STATE 12  // plugin_state per geom (added mass): v, w, dv/dt, dw/dt
+#define NMOMENTUM_STATE 15  // plugin_state of momentum_hold: this step's and the last's
 
 enum { MODEL_EQ1 = 0, MODEL_QUASISTEADY = 1 };
 static const double kDefaultLift[4] = {0.225, 1.58, 2.13, 7.20};
@@ -214,12 +215,17 @@ typedef struct {
   double* wrench;   // per body: force (3), torque about its origin (3); scratch
   double* sheet[NSHEET];  // per panel: geometry, then scratch (S_*)
   const PanelLoops* loops;  // the build of the panel loops that it runs
+  double back;      // s: the pose is taken this long before the step's (config "pose":
+                    // 0 for "step", half the time step for "midpoint")
+  int momentum;     // config "momentum": hold the tree's linear momentum (momentum_hold)
+  int root;         // the root body of the instance's tree (its free body)
+  int momentum_state;  // where momentum_hold's state starts in the instance's
 } Aero;
 
 static const char* kAttributes[] = {
     "model", "rho",  "cd",         "wind",           "lift",           "drag",
     "rotational", "crot", "added_mass", "chord", "gust", "gust_time", "gust_velocity",
-    "turbulence", "turbulence_seed", "turbulence_modes", "shear", "loops"};
+    "turbulence", "turbulence_seed", "turbulence_modes", "shear", "loops", "pose", "momentum"};
 
 // ---------------------------------------------------------------- config
 
@@ -271,6 +277,17 @@ static int read_switch(const mjModel* m, int instance, const char* key) {
   if (!text || !text[0] || strcmp(text, "off") == 0) return 0;
   if (strcmp(text, "on") == 0) return 1;
   mju_warning("papilio.aero: config '%s' must be on or off, got '%s'", key, text);
+  return -1;
+}
+
+// The "pose" attribute: "step" (or absent) evaluates the air on the step's pose,
+// 0 s back; "midpoint" on the pose half a time step earlier, which semi-implicit
+// Euler's velocity belongs to. -1 (with a warning) for anything else.
+static double read_pose(const mjModel* m, int instance) {
+  const char* text = mj_getPluginConfig(m, instance, "pose");
+  if (!text || !text[0] || strcmp(text, "step") == 0) return 0;
+  if (strcmp(text, "midpoint") == 0) return 0.5 * m->opt.timestep;
+  mju_warning("papilio.aero: config 'pose' must be step or midpoint, got '%s'", text);
   return -1;
 }
 
@@ -520,6 +537,8 @@ static void aero_free(Aero* aero) {
   free(aero);
 }
 
+static int has_state(const Aero* aero);
+
 static Aero* aero_build(const mjModel* m, int instance) {
   Aero* aero = (Aero*)calloc(1, sizeof(Aero));
   if (!aero) return NULL;
@@ -532,7 +551,10 @@ static Aero* aero_build(const mjModel* m, int instance) {
   aero->rotational = read_switch(m, instance, "rotational");
   aero->added_mass = read_switch(m, instance, "added_mass");
   aero->loops = read_loops(m, instance);
-  if (aero->model < 0 || aero->rotational < 0 || aero->added_mass < 0 || !aero->loops ||
+  aero->back = read_pose(m, instance);
+  aero->momentum = read_switch(m, instance, "momentum");
+  if (aero->back < 0 || aero->momentum < 0 || aero->model < 0 || aero->rotational < 0 ||
+      aero->added_mass < 0 || !aero->loops ||
       read_numbers(m, instance, "crot", &aero->crot, 1) ||
       read_numbers(m, instance, "chord", &aero->chord, 1) ||
       read_numbers(m, instance, "rho", &aero->rho, 1) ||
@@ -568,6 +590,12 @@ static Aero* aero_build(const mjModel* m, int instance) {
     return NULL;
   }
   aero->uniform_wind = wind_is_uniform(&aero->wind);
+  if (aero->momentum && m->opt.integrator == mjINT_RK4) {
+    mju_warning("papilio.aero: momentum needs a one-stage integrator (Euler, implicit,"
+                " implicitfast): it corrects each whole step");
+    aero_free(aero);
+    return NULL;
+  }
   if (aero->model == MODEL_QUASISTEADY) {
     aero->table = (double*)malloc(sizeof(double) * 8 * TABLE_N);
     if (!aero->table) {
@@ -605,6 +633,19 @@ static Aero* aero_build(const mjModel* m, int instance) {
     i++;
   }
   aero->panel_start[aero->nbody] = aero->npanel;
+  if (aero->momentum) {
+    aero->root = aero->nbody ? m->body_rootid[aero->body[0]] : 0;
+    int ok = aero->root > 0 && m->body_jntnum[aero->root] > 0 &&
+             m->jnt_type[m->body_jntadr[aero->root]] == mjJNT_FREE;
+    for (i = 0; i < aero->nbody; i++) ok = ok && m->body_rootid[aero->body[i]] == aero->root;
+    if (!ok) {
+      mju_warning("papilio.aero: momentum needs the instance's bodies in one tree whose"
+                  " root has a free joint");
+      aero_free(aero);
+      return NULL;
+    }
+    aero->momentum_state = has_state(aero) ? 2 + NSLOT_STATE * instance_ngeom(m, instance) : 0;
+  }
 
   // the per-step layout: groups of panels sharing a geom, one array per number
   int n = aero->npanel > 0 ? aero->npanel : 1;
@@ -687,6 +728,25 @@ static inline void mul(double out[3], const double* R, const double v[3]) {
   out[2] = R[6] * v[0] + R[7] * v[1] + R[8] * v[2];
 }
 
+// The rotation matrix (row-major) of the rotation vector t * w (rad), by
+// Rodrigues' formula.
+static void rotation(double out[9], const double w[3], double t) {
+  double v[3] = {t * w[0], t * w[1], t * w[2]};
+  double angle = sqrt(dot3(v, v));
+  double a = 1, b = 0.5;  // sin(angle) / angle, (1 - cos(angle)) / angle^2
+  if (angle > 1e-8) {
+    a = sin(angle) / angle;
+    b = (1 - cos(angle)) / (angle * angle);
+  }
+  double K[9] = {0, -v[2], v[1], v[2], 0, -v[0], -v[1], v[0], 0};
+  for (int i = 0; i < 3; i++) {
+    for (int j = 0; j < 3; j++) {
+      double KK = K[3 * i] * K[j] + K[3 * i + 1] * K[3 + j] + K[3 * i + 2] * K[6 + j];
+      out[3 * i + j] = (i == j) + a * K[3 * i + j] + b * KK;
+    }
+  }
+}
+
 // The air's velocity (world) that the panels of the body with frame origin
 // `origin` feel: the wind at that origin at the step's time.
 static void body_air(const mjData* d, const Aero* aero, const mjtNum* origin, double air[3]) {
@@ -700,14 +760,31 @@ static void body_air(const mjData* d, const Aero* aero, const mjtNum* origin, do
 // Velocity of geom g's frame relative to the air and its angular velocity,
 // both in the geom frame, for a body moving with body_vel ([angular, linear]
 // at its frame origin, world) in air moving at air (world). Also returns the
-// geom origin's offset from the body origin (world) in arm.
+// geom origin's offset from the body origin (world) in arm, and the geom
+// frame's orientation (world, row-major) in R.
+//
+// turn (NULL: none) turns the body's pose about its origin first: the midpoint
+// pose (Aero.back) is the step's turned back by half a step of body_vel.
 static void geom_velocity(const mjData* d, int g, const mjtNum* origin,
-                          const mjtNum body_vel[6], const double air[3],
-                          double v_geom[3], double w_geom[3], double arm[3]) {
-  const double* R = d->geom_xmat + 9 * g;
+                          const mjtNum body_vel[6], const double air[3], const double* turn,
+                          double v_geom[3], double w_geom[3], double arm[3], double R[9]) {
+  const double* xmat = d->geom_xmat + 9 * g;
   const double* gpos = d->geom_xpos + 3 * g;
   double spin[3], v_world[3];
   for (int j = 0; j < 3; j++) arm[j] = gpos[j] - origin[j];
+  if (turn) {
+    double turned[3];
+    for (int i = 0; i < 3; i++) {
+      for (int j = 0; j < 3; j++) {
+        R[3 * i + j] = turn[3 * i] * xmat[j] + turn[3 * i + 1] * xmat[3 + j] +
+                       turn[3 * i + 2] * xmat[6 + j];
+      }
+    }
+    mul(turned, turn, arm);
+    for (int j = 0; j < 3; j++) arm[j] = turned[j];
+  } else {
+    for (int j = 0; j < 9; j++) R[j] = xmat[j];
+  }
   cross3(spin, body_vel, arm);
   for (int j = 0; j < 3; j++) v_world[j] = body_vel[3 + j] + spin[j] - air[j];
   mul_transpose(v_geom, R, v_world);
@@ -1062,6 +1139,57 @@ static const PanelLoops* read_loops(const mjModel* m, int instance) {
   return &kPortableLoops;
 }
 
+// Hold the linear momentum P of the instance's tree (config "momentum"; the fast
+// mode). The tree's only external forces are gravity, its air (force, the
+// instance's total, world) and xfrc_applied and qfrc_applied on the root's free
+// joint, so over a step of dt P must change by exactly dt times their sum F.
+// Semi-implicit Euler in joint coordinates misses that by O(dt^2) a step, all
+// the same way while the wings flap (a downward pull in vacuum, 1.5 % of the
+// weight at six times the paper's step). Each step measures the last step's
+// miss, P_now - (P_last + dt F_last), and applies its negative over the coming
+// step as a force at the tree's centre of mass, so the misses do not add up.
+//
+// state (NMOMENTUM_STATE): this step's time, stored (0/1), P and F (the
+// correction included); the last step's stored (0/1), P and F. A compute at the
+// stored time again (mj_forward before mj_step, a state set in between) redoes
+// this step's numbers against the last step's; a step that does not follow the
+// stored one by the model's time step starts afresh, with no correction.
+static void momentum_hold(const mjModel* m, mjData* d, const Aero* aero, mjtNum* state,
+                          const double force[3]) {
+  enum { TIME, NOW, NOW_P, NOW_F = NOW_P + 3, LAST = NOW_F + 3, LAST_P, LAST_F = LAST_P + 3 };
+  const int root = aero->root;
+  const double dt = m->opt.timestep;
+  if (!(state[NOW] != 0 && d->time == state[TIME])) {
+    int next = state[NOW] != 0 && fabs(d->time - state[TIME] - dt) <= 1e-9 * dt;
+    state[LAST] = next;
+    for (int j = 0; j < 6; j++) state[LAST_P + j] = next ? state[NOW_P + j] : 0;
+  }
+  double momentum[3] = {0, 0, 0}, correction[3] = {0, 0, 0};
+  for (int b = root; b < m->nbody && m->body_rootid[b] == root; b++) {
+    mjtNum velocity[6];  // at the body's centre of mass, world: [angular, linear]
+    mj_objectVelocity(m, d, mjOBJ_BODY, b, velocity, 0);
+    for (int j = 0; j < 3; j++) momentum[j] += m->body_mass[b] * velocity[3 + j];
+  }
+  const int gravity = !(m->opt.disableflags & mjDSBL_GRAVITY);
+  const int dof = m->jnt_dofadr[m->body_jntadr[root]];
+  for (int j = 0; j < 3; j++) {
+    double external = force[j] + d->qfrc_applied[dof + j] +
+                      (gravity ? m->body_subtreemass[root] * m->opt.gravity[j] : 0);
+    for (int b = root; b < m->nbody && m->body_rootid[b] == root; b++) {
+      external += d->xfrc_applied[6 * b + j];
+    }
+    if (state[LAST] != 0) {
+      correction[j] = (state[LAST_P + j] + dt * state[LAST_F + j] - momentum[j]) / dt;
+    }
+    state[NOW_P + j] = momentum[j];
+    state[NOW_F + j] = external + correction[j];
+  }
+  state[TIME] = d->time;
+  state[NOW] = 1;
+  const double none[3] = {0, 0, 0};
+  add_body_wrench(m, d, root, correction, none, d->subtree_com + 3 * root, d->qfrc_passive);
+}
+
 // Apply every panel's force to qfrc_passive, as one wrench per body.
 //
 // The work is done in each geom's frame. A panel at centroid c with normal n
@@ -1077,6 +1205,7 @@ static void aero_apply(const mjModel* m, mjData* d, int instance, const Aero* ae
   double* wrench = aero->wrench;
   mjtNum body_vel[6];  // of the group's body: [angular, linear] at its origin
   double air[3];       // the air's velocity there
+  double turn[9];      // the midpoint pose's turn of that body (Aero.back > 0)
   int current = -1;
   mjtNum* state = has_state(aero) ? d->plugin_state + m->plugin_stateadr[instance] : NULL;
   int mode = state ? state_mode(state, d->time) : STATE_SAME;
@@ -1088,9 +1217,11 @@ static void aero_apply(const mjModel* m, mjData* d, int instance, const Aero* ae
       current = group->body;
       mj_objectVelocity(m, d, mjOBJ_XBODY, aero->body[current], body_vel, 0);
       body_air(d, aero, origin, air);
+      if (aero->back > 0) rotation(turn, body_vel, -aero->back);
     }
-    double v_geom[3], w_geom[3], arm[3];
-    geom_velocity(d, group->geom, origin, body_vel, air, v_geom, w_geom, arm);
+    double v_geom[3], w_geom[3], arm[3], R[9];
+    geom_velocity(d, group->geom, origin, body_vel, air, aero->back > 0 ? turn : NULL, v_geom,
+                  w_geom, arm, R);
 
     double force[3] = {0, 0, 0}, torque[3] = {0, 0, 0};
     if (aero->model == MODEL_QUASISTEADY && group->two_sided) {
@@ -1103,7 +1234,6 @@ static void aero_apply(const mjModel* m, mjData* d, int instance, const Aero* ae
       aero->loops->eq1_group(aero, group, k, v_geom, w_geom, force, torque);
     }
     // to the world frame, torque about the body origin: R tau + arm x R F
-    const double* R = d->geom_xmat + 9 * group->geom;
     double force_world[3], torque_world[3], shift[3];
     mul(force_world, R, force);
     mul(torque_world, R, torque);
@@ -1122,6 +1252,14 @@ static void aero_apply(const mjModel* m, mjData* d, int instance, const Aero* ae
     add_body_wrench(m, d, aero->body[i], wrench + 6 * i, wrench + 6 * i + 3,
                     d->xpos + 3 * aero->body[i], d->qfrc_passive);
   }
+  if (aero->momentum) {
+    double total[3] = {0, 0, 0};
+    for (int i = 0; i < aero->nbody; i++) {
+      for (int j = 0; j < 3; j++) total[j] += wrench[6 * i + j];
+    }
+    momentum_hold(m, d, aero, d->plugin_state + m->plugin_stateadr[instance] +
+                  aero->momentum_state, total);
+  }
 }
 
 // Fill one row per panel (columns COL_*) for the state in d, computing each
@@ -1139,9 +1277,10 @@ static void aero_rows(const mjModel* m, const mjData* d, int instance, const Aer
     double air[3];
     mj_objectVelocity(m, d, mjOBJ_XBODY, b, body_vel, 0);
     body_air(d, aero, d->xpos + 3 * b, air);
-    const double* R = d->geom_xmat + 9 * g;
-    double v_geom[3], w_geom[3], arm[3], rate[6] = {0, 0, 0, 0, 0, 0};
-    geom_velocity(d, g, d->xpos + 3 * b, body_vel, air, v_geom, w_geom, arm);
+    double v_geom[3], w_geom[3], arm[3], R[9], turn[9], rate[6] = {0, 0, 0, 0, 0, 0};
+    if (aero->back > 0) rotation(turn, body_vel, -aero->back);
+    geom_velocity(d, g, d->xpos + 3 * b, body_vel, air, aero->back > 0 ? turn : NULL, v_geom,
+                  w_geom, arm, R);
     if (current) {
       for (int j = 0; j < 6; j++) rate[j] = state[2 + NSLOT_STATE * group->slot + 6 + j];
     }
@@ -1175,7 +1314,11 @@ static void aero_rows(const mjModel* m, const mjData* d, int instance, const Aer
       row[COL_TWO_SIDED] = panel->two_sided;
       row[COL_AREA] = panel->area;
       mul(row + COL_CENTROID, R, panel->centroid);
-      for (int j = 0; j < 3; j++) row[COL_CENTROID + j] += d->geom_xpos[3 * g + j];
+      for (int j = 0; j < 3; j++) {  // the geom origin, moved back with its body
+        row[COL_CENTROID + j] += aero->back > 0 ? d->xpos[3 * b + j] -
+                                 aero->back * body_vel[3 + j] + arm[j]
+                                                : d->geom_xpos[3 * g + j];
+      }
       mul(row + COL_NORMAL, R, panel->normal);
       mul(row + COL_VELOCITY, R, v);
       mul(row + COL_FORCE, R, total);
@@ -1189,14 +1332,20 @@ static void aero_rows(const mjModel* m, const mjData* d, int instance, const Aer
 
 // ---------------------------------------------------------------- callbacks
 
-// Only added mass keeps state (see has_state); the config is read as in
-// aero_build, which warns about bad values.
-static int aero_nstate(const mjModel* m, int instance) {
+// Added mass keeps state (see has_state), and so does momentum_hold, after it;
+// the config is read as in aero_build, which warns about bad values.
+static int added_mass_nstate(const mjModel* m, int instance) {
   const char* model = mj_getPluginConfig(m, instance, "model");
   const char* added_mass = mj_getPluginConfig(m, instance, "added_mass");
   if (!model || strcmp(model, "quasisteady") != 0) return 0;
   if (!added_mass || strcmp(added_mass, "on") != 0) return 0;
   return 2 + NSLOT_STATE * instance_ngeom(m, instance);
+}
+
+static int aero_nstate(const mjModel* m, int instance) {
+  const char* momentum = mj_getPluginConfig(m, instance, "momentum");
+  int hold = momentum && strcmp(momentum, "on") == 0;
+  return added_mass_nstate(m, instance) + (hold ? NMOMENTUM_STATE : 0);
 }
 
 static int aero_init(const mjModel* m, mjData* d, int instance) {

@@ -40,7 +40,7 @@ import time
 import mujoco
 import numpy as np
 
-from papilio import (analysis, config, controllers, drive, experiments, fitness, model,
+from papilio import (analysis, config, controllers, drive, experiments, fast, fitness, model,
                      networks, simulation)
 
 PAPER_DT_S = fitness.PAPER_DT_S
@@ -61,11 +61,13 @@ class Setting:
     servo_rad_s: float = 1.0e4
     integrator: str = "Euler"
     wing_rings: int | None = None  # None: the preset's
+    corrected: bool = False  # the fast mode's corrections of the step (papilio.fast)
 
     def label(self) -> str:
         rings = "" if self.wing_rings is None else f", {self.wing_rings} rings"
+        corrected = ", corrected" if self.corrected else ""
         return (f"dt {self.dt_s:.3g} s ({self.dt_s / PAPER_DT_S:.0f}x), wn {self.servo_rad_s:g},"
-                f" {self.integrator}{rings}")
+                f" {self.integrator}{rings}{corrected}")
 
 
 def run_config(preset: str, setting: Setting, **flight) -> config.RunConfig:
@@ -74,6 +76,8 @@ def run_config(preset: str, setting: Setting, **flight) -> config.RunConfig:
              "flight": {"dt_s": setting.dt_s, **flight}}
     if setting.wing_rings is not None:
         table["butterfly"] = {"wing_rings": setting.wing_rings}
+    if setting.corrected:
+        table["aero"] = {"pose": fast.FAST_POSE, "momentum": fast.FAST_MOMENTUM}
     return config.from_dict(table)
 
 
@@ -95,8 +99,11 @@ def flights(rc: config.RunConfig, setting: Setting, vacuum: bool = False
 def held_force(preset: str, setting: Setting) -> np.ndarray:
     """Mean aerodynamic force over wingbeats 2 and 3 with the body held at its
     start (its pose and velocity put back before every step), N: the free
-    joint's share of qfrc_passive, which sums the plugin's force on every body."""
+    joint's share of qfrc_passive, which sums the plugin's force on every body.
+    The momentum hold stays off: a held body is not free, and the hold's force
+    is no force of the air."""
     rc = run_config(preset, setting, duration_s=0.3, altitude_limit_m=1e9)
+    rc = dataclasses.replace(rc, aero=dataclasses.replace(rc.aero, momentum=False))
     f = flights(rc, setting)
     m, data, b = f.butterfly.model, mujoco.MjData(f.butterfly.model), f.butterfly
     qpos0, qvel0 = f.initial_qpos(), f.initial_qvel()
@@ -151,6 +158,8 @@ def cruise_fitness(setting: Setting) -> tuple[float, float]:
     if setting.wing_rings is not None:
         rc = dataclasses.replace(rc, butterfly=dataclasses.replace(
             rc.butterfly, wing_rings=setting.wing_rings))
+    if setting.corrected:
+        rc = dataclasses.replace(rc, aero=fast.corrected(rc.aero))
     f = flights(rc, setting)
     score = fitness.make("cruise", rc.flight, rc.cruise, rc.butterfly.total_mass_kg)
     start = time.perf_counter()
@@ -176,7 +185,14 @@ def default_settings() -> list[Setting]:
                 settings += [Setting(dt, wn, "Euler"), Setting(dt, wn, "implicit")]
     settings += [Setting(PAPER_DT_S, 1e3, "RK4"), Setting(PAPER_DT_S * 6, 1e3, "RK4")]
     settings += [Setting(PAPER_DT_S, 1e4, "Euler", wing_rings=rings) for rings in (1, 4, 8)]
-    return settings
+    return settings + corrected_settings()
+
+
+def corrected_settings() -> list[Setting]:
+    """Euler with the fast mode's corrections: 3000 rad/s servos from the paper's
+    dt to six times it, 1000 rad/s at six and twelve times (one step per 1 ms)."""
+    return ([Setting(PAPER_DT_S * k, 3e3, "Euler", corrected=True) for k in (1, 2, 3, 4, 6)]
+            + [Setting(PAPER_DT_S * k, 1e3, "Euler", corrected=True) for k in (6, 12)])
 
 
 def study(preset: str, settings: list[Setting], progress=print) -> list[dict]:
@@ -195,7 +211,8 @@ def study(preset: str, settings: list[Setting], progress=print) -> list[dict]:
                                                cruise_fitness(reference))
         ref_force, ref_track, (ref_h, ref_wall) = references[setting.servo_rad_s]
         row = {"dt_s": setting.dt_s, "servo_rad_s": setting.servo_rad_s,
-               "integrator": setting.integrator, "wing_rings": setting.wing_rings}
+               "integrator": setting.integrator, "wing_rings": setting.wing_rings,
+               "corrected": setting.corrected}
         with np.errstate(invalid="ignore", over="ignore"):
             force = held_force(preset, setting)
             com = track(preset, setting)
@@ -232,13 +249,15 @@ def plot(rows: list[dict], path: pathlib.Path, preset: str) -> None:
     groups: dict[tuple, list[dict]] = {}
     for row in rows:
         if row["wing_rings"] is None and row["fails_at_s"] is None:
-            groups.setdefault((row["integrator"], row["servo_rad_s"]), []).append(row)
+            groups.setdefault((row["integrator"], row["servo_rad_s"],
+                               row.get("corrected", False)), []).append(row)
     for ax, (key, title, scale, unit) in zip(axes, keys):
-        for (integrator, wn), group in sorted(groups.items()):
+        for (integrator, wn, corrected), group in sorted(groups.items()):
             dts = [r["dt_s"] * 1e3 for r in group]
             values = [r[key] * scale for r in group]
-            ax.plot(dts, np.abs(values) if key == "vacuum_bias_of_g" else values,
-                    "o-" if integrator == "Euler" else "s--", label=f"{integrator}, wn {wn:g}")
+            style = "^-" if corrected else "o-" if integrator == "Euler" else "s--"
+            ax.plot(dts, np.abs(values) if key == "vacuum_bias_of_g" else values, style,
+                    label=f"{integrator}, wn {wn:g}" + (", corrected" if corrected else ""))
         ax.set_xscale("log")
         ax.set_xlabel("time step, ms")
         ax.set_title(title + (f", {unit}" if unit else ""))
@@ -263,12 +282,18 @@ def main() -> None:
     parser.add_argument("--plot", type=pathlib.Path)
     parser.add_argument("--replot", type=pathlib.Path, metavar="JSON",
                         help="plot the rows of an earlier --json instead of flying")
+    parser.add_argument("--corrected", action="store_true",
+                        help="fly only the corrected settings; with --json, put their rows"
+                             " in place of the file's corrected ones and keep the others")
     args = parser.parse_args()
     if args.replot:
         saved = json.loads(args.replot.read_text())
         plot(saved["rows"], args.plot, saved["preset"])
         return
-    rows = study(args.preset, default_settings())
+    rows = study(args.preset, corrected_settings() if args.corrected else default_settings())
+    if args.corrected and args.json and args.json.exists():
+        saved = json.loads(args.json.read_text())
+        rows = [row for row in saved["rows"] if not row.get("corrected", False)] + rows
     if args.json:
         args.json.write_text(json.dumps({"preset": args.preset, "rows": rows}, indent=1))
     if args.plot:

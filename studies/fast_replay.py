@@ -6,7 +6,10 @@ mode (the paper's dt and papilio's default 1e4 rad/s servos), converged
 (a quarter of the paper's dt, the default servos) and at a quarter of the
 paper's dt with the run's servos, and prints H of each
 against the optimiser's best (for a run trained on task.training_courses or
-task.training_starts, the mean H over those, as the optimiser scored it):
+task.training_starts, the mean H over those, as the optimiser scored it). The
+flights at the paper's dt and at a quarter of it take the paper's numerics: the
+step's own pose and no momentum hold, whatever corrections the run's fast mode
+had (papilio.fast).
 
     .venv/bin/python studies/fast_replay.py RUN_DIR [RUN_DIR ...] [--json FILE]
 """
@@ -30,18 +33,19 @@ def replay(run_dir: pathlib.Path) -> dict:
     weights = optimization.load_weights(run_dir, run_config.controller)
     variant = run_config.optimize.fitness
     best = json.loads((run_dir / "summary.json").read_text())["final_best_H"]
+    uncorrected = dataclasses.replace(
+        run_config, aero=dataclasses.replace(run_config.aero, pose="step", momentum=False))
+
+    def at(dt_s: float, servo: model.ServoParams | None = None) -> config.RunConfig:
+        return dataclasses.replace(uncorrected, flight=dataclasses.replace(
+            run_config.flight, dt_s=dt_s), servo=servo or run_config.servo)
+
     settings = {
         "own settings": run_config,
-        "paper dt, the run's servos": dataclasses.replace(
-            run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S)),
-        "paper-dt mode": dataclasses.replace(
-            run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S),
-            servo=model.ServoParams()),
-        "converged (paper dt / 4)": dataclasses.replace(
-            run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S / 4),
-            servo=model.ServoParams()),
-        "paper dt / 4, the run's servos": dataclasses.replace(
-            run_config, flight=dataclasses.replace(run_config.flight, dt_s=PAPER_DT_S / 4)),
+        "paper dt, the run's servos": at(PAPER_DT_S),
+        "paper-dt mode": at(PAPER_DT_S, model.ServoParams()),
+        "converged (paper dt / 4)": at(PAPER_DT_S / 4, model.ServoParams()),
+        "paper dt / 4, the run's servos": at(PAPER_DT_S / 4),
     }
     result = {"run": str(run_dir), "fitness": variant, "optimiser_best_H": best}
     # without training conditions: the run's own course, if any, and its own start

@@ -28,9 +28,10 @@ def _convergence():
 @pytest.mark.parametrize("preset", ["ooe2009", "swallowtail"])
 def test_the_fast_mode_sets_the_step_the_servos_and_the_compiled_path(preset):
     run = fast.apply(config.from_dict({"preset": preset}))
-    assert run.flight.dt_s == pytest.approx(4e-4 / 1.2)  # four paper steps
-    assert run.flight.steps(run.flight.control_dt_s, "control_dt_s") == 3
+    assert run.flight.dt_s == pytest.approx(6e-4 / 1.2)  # six paper steps
+    assert run.flight.steps(run.flight.control_dt_s, "control_dt_s") == 2
     assert run.servo.natural_frequency_rad_s == 3000.0
+    assert (run.aero.pose, run.aero.momentum) == ("midpoint", True)
     assert run.optimize.compiled
     assert run.flight.dt_s * run.servo.natural_frequency_rad_s < 2  # the servos' bound
     assert config.from_dict({"preset": preset}).flight.dt_s == pytest.approx(1e-4 / 1.2)
@@ -41,7 +42,7 @@ def test_the_fast_mode_stays_within_its_bounds():
     each measure against a quarter of the paper's step, with the same servos."""
     study = _convergence()
     reference = study.Setting(study.REFERENCE_DT_S, fast.FAST_SERVO_RAD_S)
-    quick = study.Setting(fast.FAST_DT_S, fast.FAST_SERVO_RAD_S)
+    quick = study.Setting(fast.FAST_DT_S, fast.FAST_SERVO_RAD_S, corrected=True)
     weight = config.from_dict({}).butterfly.total_mass_kg * 9.81
     force = np.linalg.norm(study.held_force("ooe2009", quick)
                            - study.held_force("ooe2009", reference)) / weight
@@ -57,14 +58,15 @@ def test_the_fast_mode_stays_within_its_bounds():
 
 def test_a_stroke_reshaped_in_one_control_step_breaks_the_track_bound_a_rate_limit_keeps():
     """Amplitude 1.6 from the curve's 1 in the first 1 ms moves the wing 30 deg in
-    that millisecond; the fast mode's track over 0.1 s is then 18 mm from the converged
-    one's (0.37 mm for the unmodulated stroke). Limited to 10 /s (the whole range in a
-    wingbeat), the reshaping spreads over 60 ms and the track is 0.39 mm off again."""
+    that millisecond; the fast mode's track over 0.1 s is then 3.6 mm from the converged
+    one's (0.38 mm for the unmodulated stroke). Limited to 10 /s (the whole range in a
+    wingbeat), the reshaping spreads over 60 ms and the track is 0.45 mm off again."""
     study = _load("stroke_rate")
     gaps = {row["amplitude_rate_per_s"]: row["track_mm_0.1s"]
             for rate in (np.inf, 10.0)
-            for row in study.errors(1.6, rate, multiples=(fast.FAST_MULTIPLE,))}
-    assert gaps[np.inf] > 5 * fast.BOUNDS["track_error_mm_0.1s"]
+            for row in study.errors(1.6, rate, multiples=(fast.FAST_MULTIPLE,),
+                                    corrected=True)}
+    assert gaps[np.inf] > 3 * fast.BOUNDS["track_error_mm_0.1s"]
     assert gaps[10.0] < fast.BOUNDS["track_error_mm_0.1s"]
 
 

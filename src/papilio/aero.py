@@ -19,6 +19,8 @@ from papilio import _native, wind
 PLUGIN_NAME = "papilio.aero"
 MODELS = ("eq1", "quasisteady")
 """The plugin's force models (config key ``model``; see csrc/aero_plugin.c)."""
+POSES = ("step", "midpoint")
+"""The poses that the air meets (config key ``pose``; AeroParams.pose)."""
 DICKINSON_1999_LIFT = (0.225, 1.58, 2.13, 7.20)
 """C_L(a) = l0 + l1 sin(l2 a - l3), a and l3 in degrees. Source: Dickinson, Lehmann &
 Sane 1999, Science 284:1954 (a robotic Drosophila wing, Re about 100-200)."""
@@ -74,6 +76,15 @@ class AeroParams:
     """Continuous turbulence (config section [turbulence]). Assumption: none."""
     shear: wind.ShearParams = wind.ShearParams()
     """A wind shear with height (config section [shear]). Assumption: none."""
+    pose: str = "step"
+    """One of POSES: the pose that the air meets. "step": the step's own, as MuJoCo
+    hands it over (Ooe et al.'s). "midpoint": the pose half a time step earlier,
+    each body turned back by half a step of its angular velocity, the pose that
+    semi-implicit Euler's velocity belongs to (papilio.fast)."""
+    momentum: bool = False
+    """Hold the butterfly's linear momentum to the impulse of gravity and the air
+    each step: corrects semi-implicit Euler's O(dt) pull on a flapping body
+    (papilio.fast). Assumption: off (MuJoCo's step as it is)."""
 
     @property
     def airflow(self) -> wind.Wind:
@@ -94,7 +105,7 @@ class AeroParams:
             value = getattr(self, name)
             if len(value) != 4 or not all(math.isfinite(c) for c in value):
                 raise AeroError(f"aero.{name} must be 4 finite numbers, got {value!r}")
-        for name in ("rotational", "added_mass"):
+        for name in ("rotational", "added_mass", "momentum"):
             if not isinstance(getattr(self, name), bool):
                 raise AeroError(f"aero.{name} must be true or false, got"
                                 f" {getattr(self, name)!r}")
@@ -106,6 +117,8 @@ class AeroParams:
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
             raise AeroError(f"aero.chord_m must be a number >= 0 (0: each sheet's own), got"
                             f" {value!r}")
+        if self.pose not in POSES:
+            raise AeroError(f"aero.pose must be one of {', '.join(POSES)}, got {self.pose!r}")
         if self.model != "quasisteady" and (self.rotational or self.added_mass):
             raise AeroError("aero.rotational and aero.added_mass are terms of the quasisteady"
                             f" model; aero.model is {self.model!r}")
@@ -129,6 +142,10 @@ class AeroParams:
                 config["added_mass"] = "on"
             if (self.rotational or self.added_mass) and self.chord_m > 0:
                 config["chord"] = repr(float(self.chord_m))
+        if self.pose != "step":
+            config["pose"] = self.pose
+        if self.momentum:
+            config["momentum"] = "on"
         config.update(self.airflow.plugin_config())
         return config
 
@@ -140,6 +157,17 @@ def add_instance(spec: mujoco.MjSpec, params: AeroParams, name: str = "aero") ->
     instance = spec.add_plugin(name=name, plugin_name=PLUGIN_NAME, active=True)
     instance.config = params.plugin_config()
     return name
+
+
+def hold_off(spec: mujoco.MjSpec) -> None:
+    """Turn the momentum hold off in every papilio.aero instance of spec, for a
+    butterfly whose body is held (no free joint): a held body is no free tree, and
+    the plugin refuses the hold there."""
+    for plugin in spec.plugins:
+        if plugin.plugin_name == PLUGIN_NAME and plugin.config:
+            config = dict(plugin.config)
+            config.pop("momentum", None)
+            plugin.config = config
 
 
 def attach(body: mujoco.MjsBody, instance: str) -> None:

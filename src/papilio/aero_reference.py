@@ -174,31 +174,55 @@ def _rotational(velocity: np.ndarray, normal: np.ndarray, omega: np.ndarray, are
     return (-crot * rho * chord * area * speed * rate)[:, None] * normal
 
 
+def _rotation_matrix(vector: np.ndarray) -> np.ndarray:
+    """The rotation by the rotation vector (rad), as the matrix exponential of its
+    cross-product matrix (a power series, independent of the plugin's Rodrigues)."""
+    cross = np.array([[0, -vector[2], vector[1]], [vector[2], 0, -vector[0]],
+                      [-vector[1], vector[0], 0]])
+    out, term = np.eye(3), np.eye(3)
+    for k in range(1, 30):
+        term = term @ cross / k
+        out = out + term
+    return out
+
+
 def forces(model: mujoco.MjModel, data: mujoco.MjData, table: PanelTable,
            rho: float = 1.28, cd: float = 2.2, wind=(0.0, 0.0, 0.0), force_model: str = "eq1",
            lift=(0.225, 1.58, 2.13, 7.20), drag=(1.92, 1.55, 2.04, 9.82),
            rotational: bool = False, crot: float = 0.5 * np.pi, added_mass: bool = False,
-           normal_rate=None, chord: float = 0.0) -> ReferenceForces:
+           normal_rate=None, chord: float = 0.0, back_s: float = 0.0) -> ReferenceForces:
     """The force of force_model (eq1 or quasisteady) on every panel for data's
     state; data's kinematics must be current (mj_forward or the position and
     velocity stages). quasisteady acts on sheets; faces of closed surfaces keep
     eq. 1. With added_mass, normal_rate gives each panel's dv_n/dt (m/s^2; by
-    default 0); chord > 0 replaces every sheet's own mean chord."""
+    default 0); chord > 0 replaces every sheet's own mean chord. back_s > 0 (s)
+    moves every body back along its velocity first: its origin by back_s times
+    its linear velocity and its frame turned by back_s times its angular one
+    (the plugin's pose "midpoint" with back_s half the time step)."""
     rotation = data.geom_xmat[table.geom].reshape(-1, 3, 3)
     centroid = data.geom_xpos[table.geom] + np.einsum("nij,nj->ni", rotation, table.centroid)
     normal = np.einsum("nij,nj->ni", rotation, table.normal)
-    velocity = np.zeros_like(centroid)
     qfrc = np.zeros(model.nv)
     jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    if back_s > 0:
+        for body in np.unique(table.body):
+            rows = table.body == body
+            origin = data.xpos[body]
+            mujoco.mj_jac(model, data, jacp, jacr, origin, body)
+            turn = _rotation_matrix(-back_s * (jacr @ data.qvel))
+            centroid[rows] = (origin - back_s * (jacp @ data.qvel)
+                              + (centroid[rows] - origin) @ turn.T)
+            normal[rows] = normal[rows] @ turn.T
+    velocity = np.zeros_like(centroid)
     force = np.zeros_like(centroid)
     rotation_force, added_force = np.zeros_like(centroid), np.zeros_like(centroid)
     chords = np.where(table.two_sided, chord, 0.0) if chord > 0 else table.chord
     normal_rate = np.zeros(len(table.area)) if normal_rate is None else np.asarray(normal_rate)
     for body in np.unique(table.body):
         rows = table.body == body
-        origin = data.xpos[body]
-        mujoco.mj_jac(model, data, jacp, jacr, origin, body)
+        mujoco.mj_jac(model, data, jacp, jacr, data.xpos[body], body)
         v_origin, omega = jacp @ data.qvel, jacr @ data.qvel
+        origin = data.xpos[body] - back_s * v_origin
         arm = centroid[rows] - origin
         velocity[rows] = v_origin + np.cross(omega, arm) - np.asarray(wind)
         v_n = np.einsum("ni,ni->n", velocity[rows], normal[rows])

@@ -97,6 +97,7 @@ def held_body_lift(butterfly: model.ButterflyModel, curve: flapping.FlappingCurv
     """
     spec = butterfly.spec.copy()
     spec.delete(spec.joint("root"))
+    aero.hold_off(spec)
     held = spec.compile()
     data = mujoco.MjData(held)
     dt = held.opt.timestep

@@ -174,6 +174,8 @@ _SECTIONS: dict[str, dict[str, _Converter]] = {
         "rotational_coefficient": _plain("rotational_coefficient", _number),
         "added_mass": _plain("added_mass", _boolean),
         "chord_m": _plain("chord_m", _number),
+        "pose": _plain("pose", _string),
+        "momentum": _plain("momentum", _boolean),
     },
     "gust": {
         "kind": _plain("kind", _string),

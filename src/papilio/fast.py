@@ -1,11 +1,11 @@
 """The fast mode: the largest time step whose errors stay inside stated bounds.
 
-``--fast`` (``fly``, ``optimize``) runs a config at FAST_DT_S, four times the
-paper's time step (three steps per 1 ms control period), with servos of
+``--fast`` (``fly``, ``optimize``) runs a config at FAST_DT_S, six times the
+paper's time step (two steps per 1 ms control period), with servos of
 FAST_SERVO_RAD_S (the default 1e4 rad/s servos are unstable above
-dt = 2 / wn = 2e-4 s), and evaluates optimisations
-on the compiled path (papilio.drive). The paper-dt mode stays the default, for
-reproduction.
+dt = 2 / wn = 2e-4 s) and two corrections of semi-implicit Euler in papilio.aero
+(FAST_POSE, FAST_MOMENTUM), and evaluates optimisations on the compiled path
+(papilio.drive). The paper-dt mode stays the default, for reproduction.
 
 The bounds, each against a flight at a quarter of the paper's step
 (studies/convergence.py measures them for every setting; tests/test_fast.py
@@ -20,23 +20,30 @@ holds the fast mode to them):
     chord);
   - the shipped cruise network's fitness H within 5 %.
 
-At the paper's own step the four are 0.16 %, 0.25 %, 0.19 mm and 6 % (the
-last with the 1e4 rad/s servos, whose 1 ms feathering jumps the step barely
-resolves; 0.8 % with 3000 rad/s servos); at FAST_DT_S 0.91 %, 0.98 %,
-0.85 mm and 4.3 % on the ooe2009 butterfly (0.42 %, 0.10 %, 0.37 mm and
-4.3 % on the swallowtail). The step must divide the 1 ms control period, so
-the next one up, six times the paper's, is the next candidate, and it breaks
-the force and vacuum bounds (1.4 %, 1.5 %). Up to 2026-12-15 the fast mode
-ran at three times the paper's step (0.67 %, 0.74 %, 0.63 mm, 3.1 %), the
-largest that the study had then tried; a run's config.toml keeps the step it
-ran at.
+The two corrections (measured on 2026-12-20, README "Fast mode"):
+
+  - pose "midpoint": Euler's velocity is the mean over the last step, so the
+    air meets each body turned back by half a step of its angular velocity.
+    On the step's own pose, the held-body force's error grows with the step,
+    1.38 % of the weight at six paper steps; on the midpoint pose it is 0.24 %.
+  - momentum: Euler in joint coordinates does not conserve the linear momentum
+    of a flapping body; each step papilio.aero applies the last step's miss back
+    as a force at the centre of mass. The vacuum bias, -1.48 % of g at six
+    paper steps, becomes +0.004 %.
+
+At FAST_DT_S the four are 0.24 %, 0.004 %, 0.86 mm and -1.6 % on the ooe2009
+butterfly (0.05 %, 0.000 %, 0.38 mm on the swallowtail). Without the
+corrections six paper steps break the force, vacuum and track bounds (1.38 %,
+1.48 %, 1.29 mm), and twelve (one step a control period, 1000 rad/s servos)
+break the force and track bounds even with them (1.36 %, 1.05 mm). Up to
+2026-12-15 the fast mode ran at three times the paper's step, and up to
+2026-12-20 at four times it, without the corrections (0.91 %, 0.98 %, 0.85 mm,
+4.3 %); a run's config.toml keeps the step and the corrections it ran with.
 
 The bounds were measured on the curve's own stroke. A controller that reshapes
-the stroke (flap_amplitude, flap_offset) within one control step breaks them:
-amplitude 1.6 asked from the start moves the track 18 mm from the converged
-one in 0.1 s at FAST_DT_S (4.8 mm at the paper's dt). With the stroke's rate
-limited (flight.stroke_amplitude_rate_per_s = 10 /s) the same flight is 0.39 mm
-off, as the unmodulated one is 0.37 mm (studies/stroke_rate.py);
+the stroke (flap_amplitude, flap_offset) within one control step breaks them
+(studies/stroke_rate.py): with the stroke's rate limited
+(flight.stroke_amplitude_rate_per_s = 10 /s) the track stays within its bound;
 unlimited_stroke() tells such a config, and the command line warns of it.
 
 In the runs measured, the limit decided whether an optimisation done in the
@@ -44,10 +51,10 @@ fast mode keeps its H at the paper's dt (studies/fast_replay.py). Without it, th
 study's networks, which ask for a reshaped stroke from their first command,
 kept 0.1-99 % of it (most of them under 76 %), scored from one start or
 several; with it (studies/cruise/limited.toml, robust_limited.toml) every run
-measured keeps at least 96 %, at the earlier three-paper-step fast mode and at
-this one (README "Fast mode"). Check a network at a
-smaller step before trusting it all the same: a 10 s flight is chaotic, and
-one flight of several may part from its trained path.
+measured keeps at least 96 %, at the earlier three- and four-paper-step fast
+modes (README "Fast mode"). Check a network at a smaller step before trusting
+it all the same: a 10 s flight is chaotic, and one flight of several may part
+from its trained path.
 """
 
 from __future__ import annotations
@@ -55,15 +62,19 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from papilio import config, fitness
+from papilio import aero, config, fitness
 
-FAST_MULTIPLE = 4
+FAST_MULTIPLE = 6
 """The fast mode's time step in paper steps."""
 FAST_DT_S = FAST_MULTIPLE * fitness.PAPER_DT_S
-"""The fast mode's time step, s (3.3e-4: 3 steps per 1 ms control period)."""
+"""The fast mode's time step, s (5e-4: 2 steps per 1 ms control period)."""
 FAST_SERVO_RAD_S = 3000.0
 """The fast mode's servo natural frequency, rad/s: 48 times the wingbeat's
-63 rad/s, and dt wn = 1.0, inside the explicit bound dt wn < 2."""
+63 rad/s, and dt wn = 1.5, inside the explicit bound dt wn < 2."""
+FAST_POSE = "midpoint"
+"""The pose that the air meets in the fast mode (aero.AeroParams.pose)."""
+FAST_MOMENTUM = True
+"""Whether the fast mode holds the butterfly's momentum (aero.AeroParams.momentum)."""
 
 BOUNDS = {
     "force_error_of_weight": 0.01,
@@ -82,11 +93,18 @@ def unlimited_stroke(run_config: config.RunConfig) -> bool:
             or ("flap_offset" in sets and math.isinf(flight.stroke_offset_rate_rad_s)))
 
 
+def corrected(aero_params: aero.AeroParams) -> aero.AeroParams:
+    """aero_params with the fast mode's corrections of the step (FAST_POSE, FAST_MOMENTUM)."""
+    return dataclasses.replace(aero_params, pose=FAST_POSE, momentum=FAST_MOMENTUM)
+
+
 def apply(run_config: config.RunConfig) -> config.RunConfig:
-    """run_config in the fast mode: FAST_DT_S, FAST_SERVO_RAD_S, compiled evaluation."""
+    """run_config in the fast mode: FAST_DT_S, FAST_SERVO_RAD_S, the corrections,
+    compiled evaluation."""
     fast = dataclasses.replace(
         run_config,
         flight=dataclasses.replace(run_config.flight, dt_s=FAST_DT_S),
+        aero=corrected(run_config.aero),
         servo=dataclasses.replace(run_config.servo, natural_frequency_rad_s=FAST_SERVO_RAD_S),
         optimize=dataclasses.replace(run_config.optimize, compiled=True))
     fast.validate()

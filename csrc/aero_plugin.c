@@ -729,14 +729,20 @@ static inline void mul(double out[3], const double* R, const double v[3]) {
 }
 
 // The rotation matrix (row-major) of the rotation vector t * w (rad), by
-// Rodrigues' formula.
+// Rodrigues' formula. Below 0.1 rad (half a step of a wing's turn is about
+// 0.03 rad) its two factors come from their Taylor series, whose first omitted
+// terms are below 3e-18 there, rather than from sin and cos.
 static void rotation(double out[9], const double w[3], double t) {
   double v[3] = {t * w[0], t * w[1], t * w[2]};
-  double angle = sqrt(dot3(v, v));
-  double a = 1, b = 0.5;  // sin(angle) / angle, (1 - cos(angle)) / angle^2
-  if (angle > 1e-8) {
+  double a, b;  // sin(angle) / angle, (1 - cos(angle)) / angle^2
+  double square = dot3(v, v);
+  if (square < 0.01) {
+    a = 1 - square / 6 * (1 - square / 20 * (1 - square / 42 * (1 - square / 72)));
+    b = 0.5 * (1 - square / 12 * (1 - square / 30 * (1 - square / 56 * (1 - square / 90))));
+  } else {
+    double angle = sqrt(square);
     a = sin(angle) / angle;
-    b = (1 - cos(angle)) / (angle * angle);
+    b = (1 - cos(angle)) / square;
   }
   double K[9] = {0, -v[2], v[1], v[2], 0, -v[0], -v[1], v[0], 0};
   for (int i = 0; i < 3; i++) {
@@ -1164,11 +1170,17 @@ static void momentum_hold(const mjModel* m, mjData* d, const Aero* aero, mjtNum*
     state[LAST] = next;
     for (int j = 0; j < 6; j++) state[LAST_P + j] = next ? state[NOW_P + j] : 0;
   }
+  // sum of m v at each body's centre of mass; cvel is [angular, linear] at the
+  // tree's centre of mass c, so v = v_c + w x (xipos - c)
   double momentum[3] = {0, 0, 0}, correction[3] = {0, 0, 0};
+  const mjtNum* com = d->subtree_com + 3 * root;
   for (int b = root; b < m->nbody && m->body_rootid[b] == root; b++) {
-    mjtNum velocity[6];  // at the body's centre of mass, world: [angular, linear]
-    mj_objectVelocity(m, d, mjOBJ_BODY, b, velocity, 0);
-    for (int j = 0; j < 3; j++) momentum[j] += m->body_mass[b] * velocity[3 + j];
+    if (m->body_mass[b] == 0) continue;
+    const mjtNum* cvel = d->cvel + 6 * b;
+    double arm[3], spin[3];
+    for (int j = 0; j < 3; j++) arm[j] = d->xipos[3 * b + j] - com[j];
+    cross3(spin, cvel, arm);
+    for (int j = 0; j < 3; j++) momentum[j] += m->body_mass[b] * (cvel[3 + j] + spin[j]);
   }
   const int gravity = !(m->opt.disableflags & mjDSBL_GRAVITY);
   const int dof = m->jnt_dofadr[m->body_jntadr[root]];

@@ -1159,14 +1159,15 @@ static const PanelLoops* read_loops(const mjModel* m, int instance) {
 // correction included); the last step's stored (0/1), P and F. A compute at the
 // stored time again (mj_forward before mj_step, a state set in between) redoes
 // this step's numbers against the last step's; a step that does not follow the
-// stored one by the model's time step starts afresh, with no correction.
+// stored one by the model's time step (to a millionth of it, for the clock's
+// rounding) starts afresh, with no correction.
 static void momentum_hold(const mjModel* m, mjData* d, const Aero* aero, mjtNum* state,
                           const double force[3]) {
   enum { TIME, NOW, NOW_P, NOW_F = NOW_P + 3, LAST = NOW_F + 3, LAST_P, LAST_F = LAST_P + 3 };
   const int root = aero->root;
   const double dt = m->opt.timestep;
   if (!(state[NOW] != 0 && d->time == state[TIME])) {
-    int next = state[NOW] != 0 && fabs(d->time - state[TIME] - dt) <= 1e-9 * dt;
+    int next = state[NOW] != 0 && fabs(d->time - state[TIME] - dt) <= 1e-6 * dt;
     state[LAST] = next;
     for (int j = 0; j < 6; j++) state[LAST_P + j] = next ? state[NOW_P + j] : 0;
   }

@@ -20,6 +20,13 @@ The reference of each setting has the same servos at a quarter of the
 paper's dt (Euler): the rows measure the step's error, the paper's dt's
 included; a softer servo is a change of the model, not an error of the step.
 
+The corrected settings add the fast mode's two corrections of the step
+(papilio.fast: the air on the midpoint pose, the momentum hold); their
+reference stays the uncorrected one, and the held-body force is measured
+without the hold (a held body is not free, and the hold's force is no force of
+the air); --corrected flies only those, putting their rows in place of a JSON
+file's corrected ones.
+
 The butterfly is the preset's (default swallowtail, whose cruise network
 serves the fitness). Prints a table, and writes it as JSON and a figure:
 

@@ -342,9 +342,12 @@ class CompiledFlights:
         warnings = sim.warning[:, :, 1]
         terminated, failure = [simulation.TIME] * n, [""] * n
         active, step, nstep, chunk = np.arange(n), 0, p.nstep, chunk_steps(p)
+        # each flight's warnings so far, and their total: a chunk in which the total
+        # stays is a chunk without warnings (most are), and costs no per-flight count
+        seen = warnings.sum(axis=1)
+        seen_total = int(seen.sum())
         while step < nstep and len(active):
             k = min(chunk, nstep - step)
-            before = warnings[active].sum(axis=1)
             failed = {}
             try:
                 sim.rollout(k, record=(), ids=active)
@@ -352,16 +355,22 @@ class CompiledFlights:
                 failed = {int(i): sim.error(int(i)) for i in error.ids}
             step += k
             status = plugin_state[active, self._state.start + STATUS]
-            warned = warnings[active].sum(axis=1) > before
-            ended = (status != 0) | warned
-            for i in np.flatnonzero(warned & (status == 0)):
-                terminated[active[i]] = simulation.NUMERICAL
-                failure[active[i]] = "MuJoCo warning"
+            ended = status != 0
+            total = int(warnings.sum())
+            if total != seen_total:  # a warning ends its flight
+                counts = warnings.sum(axis=1)
+                warned = counts[active] > seen[active]
+                seen, seen_total = counts, total
+                ended |= warned
+                for i in np.flatnonzero(warned & (status == 0)):
+                    terminated[active[i]] = simulation.NUMERICAL
+                    failure[active[i]] = "MuJoCo warning"
             for flight, message in failed.items():
                 ended[np.flatnonzero(active == flight)] = True
                 terminated[flight] = simulation.NUMERICAL
                 failure[flight] = f"MuJoCo error: {message}"
-            active = active[~ended]
+            if ended.any():
+                active = active[~ended]
             if progress:
                 progress(step, nstep)
         end = read_state(plugin_state[:, self._state], self.nweight, self.ntarget)

@@ -103,6 +103,24 @@ def test_a_flapping_only_flight_is_bit_identical():
     np.testing.assert_allclose(compiled.net_work_j, python.net_work_j, rtol=1e-12)
 
 
+def test_compiled_flights_that_blow_up_end_on_the_warning_and_stable_ones_fly_on():
+    """Servos far too stiff for the step blow every flight up within 3 steps: each
+    ends as a numerical failure on MuJoCo's warning; the same flights with the
+    default servos fly their whole time."""
+    table = {"flight": {"duration_s": 0.3}}
+    for servo, ending in ((2e6, "numerical_failure"), (None, "time")):
+        run = config.from_dict({**table, **({"servo": {"natural_frequency_rad_s": servo}}
+                                            if servo else {})})
+        butterfly, curve = experiments.build(run)
+        flights = simulation.Flights(butterfly, curve, run.flight, nthread=1)
+        record = drive.CompiledFlights(flights, nthread=1).run(n=3)
+        assert record.terminated == [ending] * 3
+        if servo:
+            assert record.failure == ["MuJoCo warning"] * 3 and record.steps.max() <= 3
+        else:
+            assert record.steps.tolist() == [run.flight.nstep] * 3
+
+
 def test_the_papers_network_flies_as_in_python():
     run_config = dataclasses.replace(config.from_dict({}), flight=SHORT)
     weights = np.random.default_rng(3).uniform(-2, 2, (3, 25))

@@ -99,3 +99,22 @@ def test_bad_arguments_are_refused():
         env.ButterflyVectorEnv(1, "cruise", targets_m=COURSE)
     with pytest.raises(env.EnvError, match="render_mode must be None or 'rgb_array'"):
         env.ButterflyEnv("cruise", render_mode="human")
+
+
+def test_the_vector_env_flies_a_config_given_in_place_of_its_own():
+    """The fast mode by default (two steps a control period, the corrections); a
+    config of the same shape at four paper steps without them, as given."""
+    import dataclasses
+
+    from papilio import fast
+    default = env.ButterflyVectorEnv(2, "cruise")
+    assert default.control_steps == 2 and default.run_config.aero.momentum
+    own = default.run_config
+    given = dataclasses.replace(
+        own, flight=dataclasses.replace(own.flight, dt_s=4 * fast.FAST_DT_S / fast.FAST_MULTIPLE),
+        aero=dataclasses.replace(own.aero, pose="step", momentum=False))
+    other = env.ButterflyVectorEnv(2, "cruise", run_config=given)
+    assert other.control_steps == 3 and other.run_config is given
+    other.reset(seed=0)
+    observation, *_ = other.step(np.zeros((2, len(env.ACTIONS))))
+    assert np.isfinite(observation).all()

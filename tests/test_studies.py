@@ -1,6 +1,7 @@
 """The README's study scripts run, and their physics has the expected signs."""
 
 import importlib.util
+import json
 import pathlib
 
 import numpy as np
@@ -92,6 +93,13 @@ def test_a_fast_runs_best_network_replays_on_the_python_path(tmp_path):
     assert result["own settings"]["ratio"] == pytest.approx(1.0, abs=1e-9)
     assert {"paper dt, the run's servos", "paper-dt mode", "converged (paper dt / 4)",
             "paper dt / 4, the run's servos"} <= set(result)
+    rows = _load("step_cliff").cliff(run)
+    assert [(r["dt_multiple"], r["corrected"]) for r in rows] == [
+        (k, c) for k in (6, 4, 3, 2, 1) for c in (True, False)]
+    best = json.loads((run / "summary.json").read_text())["final_best_H"]
+    assert rows[0]["H"] == best  # six corrected paper steps: the run's own flight, compiled
+    # one paper step without the corrections: the replay's, which takes the paper's numerics
+    assert rows[-1]["H"] == pytest.approx(result["paper dt, the run's servos"]["H"], rel=1e-9)
 
 
 def _load_task_study(name):
@@ -153,3 +161,14 @@ def test_every_study_config_loads(path):
         sweep.load_spec(path)
     else:
         config.load(path)
+
+
+def test_the_random_strokes_study_counts_over_its_env_steps(monkeypatch):
+    study = _load("random_strokes")
+    monkeypatch.setattr(study, "ENVS", 2)
+    monkeypatch.setattr(study, "STEPS", 5)
+    monkeypatch.setattr(study, "REPEATS", 1)
+    settings = study.settings()
+    assert len(settings) == 3
+    count, steps = study.blowups(next(iter(settings.values())), seed=0)
+    assert steps == 10 and 0 <= count <= 2

@@ -94,6 +94,9 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
       targets_m: a fixed course for every episode, (K, 3) m; None: a random one
         (papilio.course.draw) for each episode (waypoints).
       nthread: Batch threads (0: one per CPU).
+      run_config: the config to fly instead of run_config_for(task, preset,
+        duration_s, use_fast)'s: one of that shape with another step, servos or
+        air (studies/random_strokes.py compares steps so).
     Autoreset is gymnasium's next-step mode: the step after an episode ends
     resets it and returns its first observation (reward 0).
     """
@@ -102,11 +105,11 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
 
     def __init__(self, num_envs: int = 1, task: str = "waypoints", preset: str = "swallowtail",
                  duration_s: float = DEFAULT_DURATION_S, use_fast: bool = True,
-                 targets_m=None, nthread: int = 0):
+                 targets_m=None, nthread: int = 0, run_config: config.RunConfig | None = None):
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise EnvError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.task = task
-        self.run_config = run_config_for(task, preset, duration_s, use_fast)
+        self.run_config = run_config or run_config_for(task, preset, duration_s, use_fast)
         if targets_m is not None:
             targets_m = np.asarray(targets_m, dtype=float)
             if task != "waypoints":

@@ -219,7 +219,7 @@ typedef struct {
                     // 0 for "step", half the time step for "midpoint")
   int momentum;     // config "momentum": hold the tree's linear momentum (momentum_hold)
   int root;         // the root body of the instance's tree (its free body)
-  int momentum_state;  // where momentum_hold's state starts in the instance's
+  int momentum_state;  // where momentum_hold's state starts in the instance's plugin_state
 } Aero;
 
 static const char* kAttributes[] = {

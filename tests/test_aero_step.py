@@ -24,7 +24,9 @@ def test_the_midpoint_pose_matches_the_reference_on_random_states(force_model):
     table = aero_reference.panel_table(model)
     tolerance = 1e-12 if force_model == "eq1" else 1e-11
     moved = 0.0
-    for _ in _random_states(model, data, seed=11):
+    for i, _ in enumerate(_random_states(model, data, seed=11)):
+        if i % 5 == 0:  # spinning at hundreds of rad/s: half a step turns over 0.1 rad
+            data.qvel[3:] *= 15
         panels = aero.panel_forces(model, data)  # runs mj_forward
         reference = aero_reference.forces(model, data, table, force_model=force_model,
                                           back_s=fast.FAST_DT_S / 2)

@@ -51,10 +51,18 @@ fast mode keeps its H at the paper's dt (studies/fast_replay.py). Without it, th
 study's networks, which ask for a reshaped stroke from their first command,
 kept 0.1-99 % of it (most of them under 76 %), scored from one start or
 several; with it (studies/cruise/limited.toml, robust_limited.toml) every run
-measured keeps at least 96 %, at the earlier three- and four-paper-step fast
-modes (README "Fast mode"). Check a network at a smaller step before trusting
-it all the same: a 10 s flight is chaotic, and one flight of several may part
-from its trained path.
+measured kept at least 96 % at the earlier three- and four-paper-step fast
+modes. At six paper steps with the corrections, the robust run keeps 101 % and
+one of three single-start runs 99 %, but the two others keep 55 % and 58 %:
+their networks lose their flight between three paper steps and two, or without
+the corrections at any step (studies/step_cliff.py, README "Fast mode"). Check a
+network at a smaller step before trusting it: a 10 s flight is chaotic, and an
+optimiser finds flights at the edge of cliffs.
+
+Strokes reshaped every 1 ms without a rate limit (the gymnasium environment's
+random actions) also blow an occasional flight up at FAST_DT_S: 3.5 per million
+env steps, none at four paper steps (studies/random_strokes.py); such a flight
+ends as a numerical failure.
 """
 
 from __future__ import annotations

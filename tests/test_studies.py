@@ -172,3 +172,17 @@ def test_the_random_strokes_study_counts_over_its_env_steps(monkeypatch):
     assert len(settings) == 3
     count, steps = study.blowups(next(iter(settings.values())), seed=0)
     assert steps == 10 and 0 <= count <= 2
+
+
+def test_the_held_force_error_is_eulers_velocity_belonging_half_a_step_back(monkeypatch):
+    """At six paper steps: the curve's angle with Euler's mean rate over the last step
+    is off by over 1 % of the weight; the same rate with the angle half a step back is
+    within 0.1 %, as the exactly prescribed curve is."""
+    monkeypatch.syspath_prepend(str(STUDIES))  # it imports convergence, its neighbour
+    study = _load("held_force_kinematics")
+    reference, _, _ = study.held(0.25)
+    secant, _, _ = study.held(6, "secant")
+    midpoint, _, _ = study.held(6, "midpoint")
+    prescribed, _, _ = study.held(6, "prescribed")
+    assert secant - reference > 0.01
+    assert abs(midpoint - reference) < 0.001 and abs(prescribed - reference) < 0.001

@@ -17,8 +17,8 @@ In one process, alternating (best of --repeat each):
   a worst-case generation: 20 such flights on all cores, python, compiled
   and fast;
   each step's cost against the untimed bare step, at the paper's dt and
-  in fast mode: bare + aero and the compiled butterfly (papilio model
-  --weights) against bare, in blocks of 2 400 steps interleaved round by round,
+  in fast mode, with and without its corrections: bare + aero and the
+  compiled butterfly (papilio model --weights) against bare, in blocks of 2 400 steps interleaved round by round,
   whose median ratio a noisy host moves less than it moves whole flights;
   a CMA-ES generation of 256 networks in fast mode, with the band on (as
   in an optimisation).
@@ -199,11 +199,14 @@ def main() -> None:
     args = parser.parse_args()
     paper = worst_case(config.from_dict({}))
     quick = worst_case(fast.apply(config.from_dict({})))
+    # the fast mode's step without its two corrections: what they cost per step
+    plain = dataclasses.replace(quick, aero=fast.corrected(quick.aero, on=False))
     rng = np.random.default_rng(0)
     one, twenty = rng.uniform(-1, 1, (1, 25)), rng.uniform(-1, 1, (20, 25))
     if args.steps_only:
         ticks = cpu_ticks()
-        ratios = {"paper": step_ratios(paper, one[0]), "fast": step_ratios(quick, one[0])}
+        ratios = {"paper": step_ratios(paper, one[0]), "fast": step_ratios(quick, one[0]),
+                  "fast, uncorrected": step_ratios(plain, one[0])}
         print_ratios(ratios)
         print(f"CPU time stolen by the host: {steal_share(ticks) or 0:.0%}")
         if args.json:
@@ -228,7 +231,8 @@ def main() -> None:
         for name, run in generation.items():
             walls[f"generation_{name}"].append(run())
     best = {name: min(values) for name, values in walls.items()}
-    ratios = {"paper": step_ratios(paper, one[0]), "fast": step_ratios(quick, one[0])}
+    ratios = {"paper": step_ratios(paper, one[0]), "fast": step_ratios(quick, one[0]),
+              "fast, uncorrected": step_ratios(plain, one[0])}
     steal = steal_share(ticks)
     cma_config = fast.apply(config.from_dict({"optimize": {"optimizer": "cmaes"}}))
     cma_wall, cma_steps = cmaes_generation(cma_config, 256)

@@ -537,7 +537,7 @@ static void aero_free(Aero* aero) {
   free(aero);
 }
 
-static int has_state(const Aero* aero);
+static int added_mass_nstate(const mjModel* m, int instance);
 
 static Aero* aero_build(const mjModel* m, int instance) {
   Aero* aero = (Aero*)calloc(1, sizeof(Aero));
@@ -644,7 +644,7 @@ static Aero* aero_build(const mjModel* m, int instance) {
       aero_free(aero);
       return NULL;
     }
-    aero->momentum_state = has_state(aero) ? 2 + NSLOT_STATE * instance_ngeom(m, instance) : 0;
+    aero->momentum_state = added_mass_nstate(m, instance);  // it follows added mass's
   }
 
   // the per-step layout: groups of panels sharing a geom, one array per number
@@ -1185,17 +1185,20 @@ static void momentum_hold(const mjModel* m, mjData* d, const Aero* aero, mjtNum*
   }
   const int gravity = !(m->opt.disableflags & mjDSBL_GRAVITY);
   const int dof = m->jnt_dofadr[m->body_jntadr[root]];
+  double external[3];
   for (int j = 0; j < 3; j++) {
-    double external = force[j] + d->qfrc_applied[dof + j] +
-                      (gravity ? m->body_subtreemass[root] * m->opt.gravity[j] : 0);
-    for (int b = root; b < m->nbody && m->body_rootid[b] == root; b++) {
-      external += d->xfrc_applied[6 * b + j];
-    }
+    external[j] = force[j] + d->qfrc_applied[dof + j] +
+                  (gravity ? m->body_subtreemass[root] * m->opt.gravity[j] : 0);
+  }
+  for (int b = root; b < m->nbody && m->body_rootid[b] == root; b++) {
+    for (int j = 0; j < 3; j++) external[j] += d->xfrc_applied[6 * b + j];
+  }
+  for (int j = 0; j < 3; j++) {
     if (state[LAST] != 0) {
       correction[j] = (state[LAST_P + j] + dt * state[LAST_F + j] - momentum[j]) / dt;
     }
     state[NOW_P + j] = momentum[j];
-    state[NOW_F + j] = external + correction[j];
+    state[NOW_F + j] = external[j] + correction[j];
   }
   state[TIME] = d->time;
   state[NOW] = 1;

@@ -83,9 +83,10 @@ def run_config(preset: str, setting: Setting, **flight) -> config.RunConfig:
              "flight": {"dt_s": setting.dt_s, **flight}}
     if setting.wing_rings is not None:
         table["butterfly"] = {"wing_rings": setting.wing_rings}
+    rc = config.from_dict(table)
     if setting.corrected:
-        table["aero"] = {"pose": fast.FAST_POSE, "momentum": fast.FAST_MOMENTUM}
-    return config.from_dict(table)
+        rc = dataclasses.replace(rc, aero=fast.corrected(rc.aero))
+    return rc
 
 
 def _with_integrator(butterfly: model.ButterflyModel, name: str) -> model.ButterflyModel:
@@ -103,12 +104,17 @@ def flights(rc: config.RunConfig, setting: Setting, vacuum: bool = False
     return simulation.Flights(butterfly, curve, rc.flight, nthread=1)
 
 
-def held_force(preset: str, setting: Setting) -> np.ndarray:
+def held_force(preset: str, setting: Setting, before_step=None, lead_steps: float = 0.0
+               ) -> np.ndarray:
     """Mean aerodynamic force over wingbeats 2 and 3 with the body held at its
     start (its pose and velocity put back before every step), N: the free
     joint's share of qfrc_passive, which sums the plugin's force on every body.
     The momentum hold stays off: a held body is not free, and the hold's force
-    is no force of the air."""
+    is no force of the air.
+
+    before_step(flights, data, step, t), if given, runs before each step once the
+    body is put back (studies/held_force_kinematics.py sets the wings there);
+    lead_steps leads the servo command by that many steps."""
     rc = run_config(preset, setting, duration_s=0.3, altitude_limit_m=1e9)
     rc = dataclasses.replace(rc, aero=dataclasses.replace(rc.aero, momentum=False))
     f = flights(rc, setting)
@@ -119,11 +125,14 @@ def held_force(preset: str, setting: Setting) -> np.ndarray:
     nstep = round(3 * period / setting.dt_s)
     first = round(period / setting.dt_s)
     time = np.arange(nstep) * setting.dt_s
-    command = b.servo.feedforward(f.curve.angle(time), f.curve.rate(time),
-                                  f.curve.acceleration(time))
+    lead = time + lead_steps * setting.dt_s
+    command = b.servo.feedforward(f.curve.angle(lead), f.curve.rate(lead),
+                                  f.curve.acceleration(lead))
     force = np.zeros(3)
     for step in range(nstep):
         data.qpos[:7], data.qvel[:6] = qpos0[:7], qvel0[:6]
+        if before_step is not None:
+            before_step(f, data, step, time[step])
         data.ctrl[b.flap_ctrl], data.ctrl[b.feather_ctrl] = command[step], 0.0
         mujoco.mj_step(m, data)
         if step >= first:

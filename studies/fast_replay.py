@@ -23,7 +23,7 @@ import pathlib
 
 import numpy as np
 
-from papilio import config, evaluation, experiments, fitness, model, optimization
+from papilio import config, evaluation, experiments, fast, fitness, model, optimization
 
 PAPER_DT_S = fitness.PAPER_DT_S
 
@@ -33,8 +33,8 @@ def replay(run_dir: pathlib.Path) -> dict:
     weights = optimization.load_weights(run_dir, run_config.controller)
     variant = run_config.optimize.fitness
     best = json.loads((run_dir / "summary.json").read_text())["final_best_H"]
-    uncorrected = dataclasses.replace(
-        run_config, aero=dataclasses.replace(run_config.aero, pose="step", momentum=False))
+    uncorrected = dataclasses.replace(run_config,
+                                      aero=fast.corrected(run_config.aero, on=False))
 
     def at(dt_s: float, servo: model.ServoParams | None = None) -> config.RunConfig:
         return dataclasses.replace(uncorrected, flight=dataclasses.replace(

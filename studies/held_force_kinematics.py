@@ -20,10 +20,9 @@ angle and rate errors against the curve (README "Fast mode"):
 
 from __future__ import annotations
 
-import mujoco
-import numpy as np
-
 import convergence
+
+from papilio import config, model
 
 PAPER_DT_S = convergence.PAPER_DT_S
 SERVO_RAD_S = 3000.0
@@ -32,40 +31,30 @@ SERVO_RAD_S = 3000.0
 def held(multiple: float, mode: str = "servo", shift: float = 0.0
          ) -> tuple[float, float, float]:
     """(mean vertical force over wingbeats 2 and 3 / weight, the servo's largest
-    angle error, rad, and rate error, rad/s) with the body held, the wings set as
-    mode says before every step; shift: the servo command's lead, in steps."""
+    angle error, rad, and rate error, rad/s) with the body held
+    (convergence.held_force), the wings set as mode says before every step;
+    shift: the servo command's lead, in steps."""
     setting = convergence.Setting(dt_s=PAPER_DT_S * multiple, servo_rad_s=SERVO_RAD_S)
-    run = convergence.run_config("ooe2009", setting, duration_s=0.3, altitude_limit_m=1e9)
-    flights = convergence.flights(run, setting)
-    m, b, curve = flights.butterfly.model, flights.butterfly, flights.curve
-    data = mujoco.MjData(m)
-    qpos0, qvel0 = flights.initial_qpos(), flights.initial_qvel()
-    data.qpos[:], data.qvel[:] = qpos0, qvel0
-    dt, period = setting.dt_s, 1 / run.flapping.frequency_hz
-    nstep, first = round(3 * period / dt), round(period / dt)
-    time = np.arange(nstep) * dt
-    lead = time + shift * dt
-    command = b.servo.feedforward(curve.angle(lead), curve.rate(lead), curve.acceleration(lead))
-    dofs = [m.joint(name).dofadr[0] for name in ("flap_left", "flap_right")]
-    force, angle_error, rate_error = 0.0, 0.0, 0.0
-    for step in range(nstep):
-        data.qpos[:7], data.qvel[:6] = qpos0[:7], qvel0[:6]
-        t = time[step]
+    dt, errors, dofs = setting.dt_s, [0.0, 0.0], []
+
+    def set_wings(flights, data, step, t):
+        m, b, curve = flights.butterfly.model, flights.butterfly, flights.curve
+        if not dofs:
+            dofs.extend(m.joint(name).dofadr[0] for name in ("flap_left", "flap_right"))
         now, before = curve.angle(t), curve.angle(t - dt)
         if mode == "prescribed":
             data.qpos[b.flap_qpos], data.qvel[dofs] = now, curve.rate(t)
         elif mode in ("secant", "midpoint"):
             data.qpos[b.flap_qpos] = now if mode == "secant" else (now + before) / 2
             data.qvel[dofs] = (now - before) / dt
-        if step >= first:
-            angle_error = max(angle_error, abs(data.qpos[b.flap_qpos[0]] - now))
-            rate_error = max(rate_error, abs(data.qvel[dofs[0]] - curve.rate(t)))
-        data.ctrl[b.flap_ctrl], data.ctrl[b.feather_ctrl] = command[step], 0.0
-        mujoco.mj_step(m, data)
-        if step >= first:
-            force += data.qfrc_passive[2]
-    weight = run.butterfly.total_mass_kg * convergence.model.GRAVITY_M_S2
-    return force / (nstep - first) / weight, angle_error, rate_error
+        if t >= 1 / curve.frequency_hz - 1e-12:  # wingbeats 2 and 3
+            errors[0] = max(errors[0], abs(data.qpos[b.flap_qpos[0]] - now))
+            errors[1] = max(errors[1], abs(data.qvel[dofs[0]] - curve.rate(t)))
+
+    force = convergence.held_force("ooe2009", setting, set_wings, shift)[2]
+    weight = (config.from_dict({"preset": "ooe2009"}).butterfly.total_mass_kg
+              * model.GRAVITY_M_S2)
+    return force / weight, errors[0], errors[1]
 
 
 def main() -> None:

@@ -31,16 +31,17 @@ def settings() -> dict[str, config.RunConfig]:
     paper = env.run_config_for("waypoints", "swallowtail", env.DEFAULT_DURATION_S, False)
     quick = fast.apply(paper)
 
-    def at(multiple: int, pose: str, momentum: bool) -> config.RunConfig:
+    def at(multiple: int, aero_params) -> config.RunConfig:
         return dataclasses.replace(
             quick, flight=dataclasses.replace(quick.flight,
                                               dt_s=multiple * fitness.PAPER_DT_S),
-            aero=dataclasses.replace(quick.aero, pose=pose, momentum=momentum))
+            aero=aero_params)
 
     return {"fast mode (6 paper steps, midpoint pose, momentum hold)": quick,
-            "6 paper steps, the step's pose, momentum hold": at(6, "step", True),
+            "6 paper steps, the step's pose, momentum hold":
+                at(6, dataclasses.replace(quick.aero, pose="step")),
             "4 paper steps, no corrections (the fast mode until 2026-12-20)":
-                at(4, "step", False)}
+                at(4, fast.corrected(quick.aero, on=False))}
 
 
 def blowups(run_config, seed: int) -> tuple[int, int]:

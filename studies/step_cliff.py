@@ -18,7 +18,7 @@ import dataclasses
 import json
 import pathlib
 
-from papilio import config, evaluation, experiments, fitness, optimization
+from papilio import config, evaluation, experiments, fast, fitness, optimization
 
 MULTIPLES = (6, 4, 3, 2, 1)
 """The steps flown, in paper steps (each divides the 1 ms control period)."""
@@ -34,9 +34,7 @@ def cliff(run_dir: pathlib.Path) -> list[dict]:
                 run_config,
                 flight=dataclasses.replace(run_config.flight,
                                            dt_s=multiple * fitness.PAPER_DT_S),
-                aero=dataclasses.replace(run_config.aero,
-                                         pose="midpoint" if corrected else "step",
-                                         momentum=corrected))
+                aero=fast.corrected(run_config.aero, on=corrected))
             toml = config.dumps(settings)
             flights, points, velocities, _ = evaluation.training_flights(settings, weights[None])
             record = evaluation.compiled_for(toml, settings.optimize.fitness, 0).run(

@@ -19,6 +19,7 @@ its pitch over 0.1 s:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import pathlib
 
@@ -55,9 +56,9 @@ def flight(dt_s: float, factor: float, amplitude_rate_per_s: float,
         "dt_s": dt_s, "duration_s": duration_s, "record_dt_s": dt_s * round(1e-3 / dt_s),
         "altitude_limit_m": 1e9, "stroke_amplitude_rate_per_s": amplitude_rate_per_s},
         "servo": {"natural_frequency_rad_s": fast.FAST_SERVO_RAD_S}}
-    if corrected:
-        table["aero"] = {"pose": fast.FAST_POSE, "momentum": fast.FAST_MOMENTUM}
     run = config.from_dict(table)
+    if corrected:
+        run = dataclasses.replace(run, aero=fast.corrected(run.aero))
     butterfly, curve = experiments.build(run)
     record = experiments.flights_of(run, butterfly, curve, nthread=1).run(
         1, FixedStroke(factor))

@@ -101,8 +101,11 @@ def unlimited_stroke(run_config: config.RunConfig) -> bool:
             or ("flap_offset" in sets and math.isinf(flight.stroke_offset_rate_rad_s)))
 
 
-def corrected(aero_params: aero.AeroParams) -> aero.AeroParams:
-    """aero_params with the fast mode's corrections of the step (FAST_POSE, FAST_MOMENTUM)."""
+def corrected(aero_params: aero.AeroParams, on: bool = True) -> aero.AeroParams:
+    """aero_params with the fast mode's corrections of the step (FAST_POSE,
+    FAST_MOMENTUM), or without either (on=False: the paper's numerics)."""
+    if not on:
+        return dataclasses.replace(aero_params, pose="step", momentum=False)
     return dataclasses.replace(aero_params, pose=FAST_POSE, momentum=FAST_MOMENTUM)
 
 

@@ -97,21 +97,12 @@ BLOCK_STEPS = 2400
 """Steps of each block of step_ratios (0.2 s at the paper's dt, 0.8 s in fast mode)."""
 
 
-def step_ratios(run_config: config.RunConfig, weights: np.ndarray,
-                block_steps: int = BLOCK_STEPS, rounds: int = 60
-                ) -> dict[str, dict[str, float]]:
-    """Each step's cost against MuJoCo's untimed bare step, from short interleaved blocks.
-
-    Each round runs block_steps steps through mujoco.rollout from the same start for
-    each of three models in turn: bare (no papilio.aero, commands precomputed), bare +
-    aero, and the compiled butterfly (papilio.drive with weights, papilio model
-    --weights). A noisy host slows the three alike within a round, so the median of the
-    rounds' ratios holds where the best of whole flights drifts. The blocks have the same
-    number of steps at any dt, so that each rollout call's fixed cost weighs the same.
-
-    Returns, per model: the median ratio to bare and its quartiles, and the fastest
-    block's time per step, us.
-    """
+def step_models(run_config: config.RunConfig, weights: np.ndarray
+                ) -> dict[str, tuple[mujoco.MjModel, np.ndarray, np.ndarray | None]]:
+    """The three models that step_ratios times, each with its start state and its
+    servo commands (None: its own drive sets them): bare (no papilio.aero, commands
+    precomputed), bare + aero, and the compiled butterfly (papilio.drive with
+    weights, papilio model --weights)."""
     butterfly, curve = experiments.build(run_config)
     vacuum = model.build(run_config.butterfly, run_config.aero, run_config.servo,
                          timestep_s=run_config.flight.dt_s, with_plugin=False)
@@ -119,7 +110,7 @@ def step_ratios(run_config: config.RunConfig, weights: np.ndarray,
     for name, butterfly_ in (("bare", vacuum), ("bare_aero", butterfly)):
         flights = simulation.Flights(butterfly_, curve, run_config.flight, nthread=1)
         state, control = flights.rollout_inputs()
-        runs[name] = (butterfly_.model, state, control[:, :block_steps])
+        runs[name] = (butterfly_.model, state, control)
     standalone = drive.standalone(butterfly, curve, run_config, weights).model
     data = mujoco.MjData(standalone)
     mujoco.mj_resetDataKeyframe(standalone, data, standalone.key("start").id)
@@ -127,6 +118,25 @@ def step_ratios(run_config: config.RunConfig, weights: np.ndarray,
     state = np.empty(mujoco.mj_stateSize(standalone, full))
     mujoco.mj_getState(standalone, data, state, full)
     runs["compiled"] = (standalone, state, None)
+    return runs
+
+
+def step_ratios(run_config: config.RunConfig, weights: np.ndarray,
+                block_steps: int = BLOCK_STEPS, rounds: int = 60
+                ) -> dict[str, dict[str, float]]:
+    """Each step's cost against MuJoCo's untimed bare step, from short interleaved blocks.
+
+    Each round runs block_steps steps through mujoco.rollout from the same start for
+    each of the three models of step_models in turn. A noisy host slows the three
+    alike within a round, so the median of the rounds' ratios holds where the best of
+    whole flights drifts. The blocks have the same number of steps at any dt, so that
+    each rollout call's fixed cost weighs the same.
+
+    Returns, per model: the median ratio to bare and its quartiles, and the fastest
+    block's time per step, us.
+    """
+    runs = {name: (m, state, None if control is None else control[:, :block_steps])
+            for name, (m, state, control) in step_models(run_config, weights).items()}
     walls = {name: [] for name in runs}
     with engine_timer.off():
         for _ in range(rounds):

@@ -12,8 +12,8 @@ step's.
 This counts work, not time. It leaves out what the plugin's memory traffic costs
 MuJoCo's own functions, which slow alike with the scale above; compiled_speed.py's
 interleaved blocks measure time. Samples outside the stepping (the child's start-up,
-its model compile) are left out as far as their functions say so: Python's, and
-MuJoCo's C++ compiler's.
+its model compile) are left out as far as their functions say so: Python's, numpy's
+BLAS threads' and MuJoCo's C++ compiler's.
 
 Needs Linux perf (Debian: linux-perf) and permission to sample one's own
 processes (kernel.perf_event_paranoid at most 2).

@@ -766,35 +766,38 @@ static void body_air(const mjData* d, const Aero* aero, const mjtNum* origin, do
 // Velocity of geom g's frame relative to the air and its angular velocity,
 // both in the geom frame, for a body moving with body_vel ([angular, linear]
 // at its frame origin, world) in air moving at air (world). Also returns the
-// geom origin's offset from the body origin (world) in arm, and the geom
-// frame's orientation (world, row-major) in R.
+// geom origin's offset from the body origin (world) in arm. Returns the geom
+// frame's orientation (world, row-major): the geom's own xmat, or with turn
+// the turned one, written to turned.
 //
 // turn (NULL: none) turns the body's pose about its origin first: the midpoint
 // pose (Aero.back) is the step's turned back by half a step of body_vel.
-static void geom_velocity(const mjData* d, int g, const mjtNum* origin,
-                          const mjtNum body_vel[6], const double air[3], const double* turn,
-                          double v_geom[3], double w_geom[3], double arm[3], double R[9]) {
+static const double* geom_velocity(const mjData* d, int g, const mjtNum* origin,
+                                   const mjtNum body_vel[6], const double air[3],
+                                   const double* turn, double v_geom[3], double w_geom[3],
+                                   double arm[3], double turned[9]) {
   const double* xmat = d->geom_xmat + 9 * g;
+  const double* R = xmat;
   const double* gpos = d->geom_xpos + 3 * g;
   double spin[3], v_world[3];
   for (int j = 0; j < 3; j++) arm[j] = gpos[j] - origin[j];
   if (turn) {
-    double turned[3];
+    double moved[3];
     for (int i = 0; i < 3; i++) {
       for (int j = 0; j < 3; j++) {
-        R[3 * i + j] = turn[3 * i] * xmat[j] + turn[3 * i + 1] * xmat[3 + j] +
-                       turn[3 * i + 2] * xmat[6 + j];
+        turned[3 * i + j] = turn[3 * i] * xmat[j] + turn[3 * i + 1] * xmat[3 + j] +
+                            turn[3 * i + 2] * xmat[6 + j];
       }
     }
-    mul(turned, turn, arm);
-    for (int j = 0; j < 3; j++) arm[j] = turned[j];
-  } else {
-    for (int j = 0; j < 9; j++) R[j] = xmat[j];
+    R = turned;
+    mul(moved, turn, arm);
+    for (int j = 0; j < 3; j++) arm[j] = moved[j];
   }
   cross3(spin, body_vel, arm);
   for (int j = 0; j < 3; j++) v_world[j] = body_vel[3 + j] + spin[j] - air[j];
   mul_transpose(v_geom, R, v_world);
   mul_transpose(w_geom, R, body_vel);
+  return R;
 }
 
 // Eq. 1 for one panel of area dA moving at v_n along its normal: the signed
@@ -1235,9 +1238,9 @@ static void aero_apply(const mjModel* m, mjData* d, int instance, const Aero* ae
       body_air(d, aero, origin, air);
       if (aero->back > 0) rotation(turn, body_vel, -aero->back);
     }
-    double v_geom[3], w_geom[3], arm[3], R[9];
-    geom_velocity(d, group->geom, origin, body_vel, air, aero->back > 0 ? turn : NULL, v_geom,
-                  w_geom, arm, R);
+    double v_geom[3], w_geom[3], arm[3], turned[9];
+    const double* R = geom_velocity(d, group->geom, origin, body_vel, air,
+                                    aero->back > 0 ? turn : NULL, v_geom, w_geom, arm, turned);
 
     double force[3] = {0, 0, 0}, torque[3] = {0, 0, 0};
     if (aero->model == MODEL_QUASISTEADY && group->two_sided) {
@@ -1293,10 +1296,10 @@ static void aero_rows(const mjModel* m, const mjData* d, int instance, const Aer
     double air[3];
     mj_objectVelocity(m, d, mjOBJ_XBODY, b, body_vel, 0);
     body_air(d, aero, d->xpos + 3 * b, air);
-    double v_geom[3], w_geom[3], arm[3], R[9], turn[9], rate[6] = {0, 0, 0, 0, 0, 0};
+    double v_geom[3], w_geom[3], arm[3], turned[9], turn[9], rate[6] = {0, 0, 0, 0, 0, 0};
     if (aero->back > 0) rotation(turn, body_vel, -aero->back);
-    geom_velocity(d, g, d->xpos + 3 * b, body_vel, air, aero->back > 0 ? turn : NULL, v_geom,
-                  w_geom, arm, R);
+    const double* R = geom_velocity(d, g, d->xpos + 3 * b, body_vel, air,
+                                    aero->back > 0 ? turn : NULL, v_geom, w_geom, arm, turned);
     if (current) {
       for (int j = 0; j < 6; j++) rate[j] = state[2 + NSLOT_STATE * group->slot + 6 + j];
     }

@@ -61,7 +61,7 @@ web/node_modules: web/package.json web/package-lock.json
 	cd web && npm ci --no-audit --no-fund
 	touch web/node_modules
 
-# rebuild the viewer bundle that the Python package ships (src/papilio/viewer_page)
+# rebuild the viewer bundle that the Python package ships (src/papilio/outputs/viewer_page)
 viewer: web/node_modules
 	cd web && node build.mjs
 

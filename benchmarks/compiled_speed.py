@@ -7,13 +7,13 @@ In one process, alternating (best of --repeat each):
     bare timed   mujoco.rollout of the same model without papilio.aero, its
                  servo commands computed beforehand, with the wall-clock timer
                  that the mujoco package installs (as a user's rollout runs);
-    bare         the same without that timer (papilio.engine_timer): the
+    bare         the same without that timer (papilio.physics.engine_timer): the
                  engine alone, as papilio's own batches step;
     bare + aero  the same with papilio.aero (the engine and papilio's air);
-    python       papilio's Python path (simulation.Flights) with the paper's
+    python       papilio's Python path (Flights) with the paper's
                  4-4-1 network called every 1 ms;
     compiled     papilio.drive (drive.CompiledFlights) with the same network;
-    fast         compiled, in the preset's fast mode (papilio.fast);
+    fast         compiled, in the preset's fast mode (papilio.config.fast);
   a worst-case generation: 20 such flights on all cores, python, compiled
   and fast;
   each step's cost against the untimed bare step, at the paper's dt and
@@ -39,8 +39,14 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from papilio import (config, controllers, drive, engine_timer, evaluation, experiments, fast,
-                     flapping, model, simulation)
+from papilio.compiled import drive
+from papilio.config import schema as config, fast
+from papilio.config import factory
+from papilio.control import controllers
+from papilio.experiments import evaluation
+from papilio.flight.flights import Flights
+from papilio.flight.record import DISCARD
+from papilio.physics import engine_timer, flapping, model
 
 try:
     from flight_speed import cpu_name
@@ -83,7 +89,7 @@ def bare(run_config: config.RunConfig, with_aero: bool, timed: bool = False) -> 
     butterfly = model.build(run_config.butterfly, run_config.aero, run_config.servo,
                             timestep_s=run_config.flight.dt_s, with_plugin=with_aero)
     curve = flapping.FlappingCurve.from_params(run_config.flapping)
-    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    flights = Flights(butterfly, curve, run_config.flight, nthread=1)
     state, control = flights.rollout_inputs()
     m, data = butterfly.model, mujoco.MjData(butterfly.model)
     nstep = run_config.flight.nstep
@@ -103,12 +109,12 @@ def step_models(run_config: config.RunConfig, weights: np.ndarray
     servo commands (None: its own drive sets them): bare (no papilio.aero, commands
     precomputed), bare + aero, and the compiled butterfly (papilio.drive with
     weights, papilio model --weights)."""
-    butterfly, curve = experiments.build(run_config)
+    butterfly, curve = factory.build(run_config)
     vacuum = model.build(run_config.butterfly, run_config.aero, run_config.servo,
                          timestep_s=run_config.flight.dt_s, with_plugin=False)
     runs = {}
     for name, butterfly_ in (("bare", vacuum), ("bare_aero", butterfly)):
-        flights = simulation.Flights(butterfly_, curve, run_config.flight, nthread=1)
+        flights = Flights(butterfly_, curve, run_config.flight, nthread=1)
         state, control = flights.rollout_inputs()
         runs[name] = (butterfly_.model, state, control)
     standalone = drive.standalone(butterfly, curve, run_config, weights).model
@@ -167,18 +173,18 @@ def print_ratios(ratios: dict[str, dict[str, dict[str, float]]]) -> None:
 
 
 def python_path(run_config: config.RunConfig, weights: np.ndarray, nthread: int) -> float:
-    butterfly, curve = experiments.build(run_config)
-    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread)
+    butterfly, curve = factory.build(run_config)
+    flights = Flights(butterfly, curve, run_config.flight, nthread=nthread)
     network = controllers.make(run_config.controller, weights,
                                butterfly.butterfly.feather_range_rad)
     start = time.perf_counter()
-    flights.run(len(weights), network, sink=simulation.DISCARD)
+    flights.run(len(weights), network, sink=DISCARD)
     return time.perf_counter() - start
 
 
 def compiled_path(run_config: config.RunConfig, weights: np.ndarray, nthread: int) -> float:
-    butterfly, curve = experiments.build(run_config)
-    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=nthread)
+    butterfly, curve = factory.build(run_config)
+    flights = Flights(butterfly, curve, run_config.flight, nthread=nthread)
     compiled = drive.CompiledFlights(flights, run_config.controller, nthread=nthread)
     start = time.perf_counter()
     compiled.run(weights)
@@ -187,7 +193,7 @@ def compiled_path(run_config: config.RunConfig, weights: np.ndarray, nthread: in
 
 def cmaes_generation(run_config: config.RunConfig, particles: int) -> tuple[float, int]:
     """Wall time and physics steps of one generation of CMA-ES's first draw."""
-    from papilio import optimizers
+    from papilio.control import optimizers
 
     optimizer = optimizers.make("cmaes", run_config.controller.nweight, dataclasses.replace(
         run_config.search, particles=particles), seed=0)

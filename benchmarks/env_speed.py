@@ -7,7 +7,7 @@ at the fast mode's time step and at the paper's, alternating in one process,
 and the bare Batch.rollout of the same simulations for the physics alone,
 stepped in calls of 1, 10 and 300 control periods (what the calls cost), and
 MuJoCo's mj_step of the model on one thread (what a step costs), all without
-the mujoco package's timer, as the env's own steps run (papilio.engine_timer):
+the mujoco package's timer, as the env's own steps run (papilio.physics.engine_timer):
 
     .venv/bin/python benchmarks/env_speed.py [--envs 256] [--steps 300] [--repeat 3]
 """
@@ -20,7 +20,8 @@ import time
 import mujoco
 import numpy as np
 
-from papilio import engine_timer, env
+from papilio import env
+from papilio.physics import engine_timer
 
 try:
     from flight_speed import cpu_name

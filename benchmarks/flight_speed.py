@@ -3,14 +3,14 @@
 papilio: the compiled papilio.aero plugin inside MuJoCo's step, the physics
 steps run by mujoco.batch.Batch.rollout on one thread.
 naive: the same model without the plugin; each step, Python computes eq. 1 on
-every panel with numpy (papilio.aero_reference), writes the generalized force
+every panel with numpy (papilio.physics.aero_reference), writes the generalized force
 into qfrc_applied and steps with mj_step1/mj_step2.
 
 Both fly the paper's flapping-only flight at the paper's dt, with the altitude
 band switched off so that both run every step. The same flight under the
 plugin's quasisteady model (aero.model), with and without its rotational
 force, and eq. 1's in moving air (a 1 - cos gust, 64 modes of turbulence and a
-shear: papilio.wind), are timed beside eq. 1's, all alternating, for the cost
+shear: papilio.physics.wind), are timed beside eq. 1's, all alternating, for the cost
 of a step of each. Run:
 
     .venv/bin/python benchmarks/flight_speed.py [--duration 10] [--repeat 3]
@@ -26,7 +26,9 @@ import time
 import mujoco
 import numpy as np
 
-from papilio import aero, aero_reference, flapping, model, simulation, wind
+from papilio.flight.flights import Flights
+from papilio.flight.params import FlightParams
+from papilio.physics import aero, aero_reference, flapping, model, wind
 
 
 AERO = {
@@ -41,21 +43,21 @@ AERO = {
 """The aerodynamics timed side by side."""
 
 
-def papilio_flight(params: simulation.FlightParams, aero_params: aero.AeroParams = AERO["eq1"]
+def papilio_flight(params: FlightParams, aero_params: aero.AeroParams = AERO["eq1"]
                    ) -> tuple[float, np.ndarray]:
     butterfly = model.build(aero_params=aero_params, timestep_s=params.dt_s)
     curve = flapping.FlappingCurve.from_params(flapping.FlappingParams())
-    flights = simulation.Flights(butterfly, curve, params, nthread=1)
+    flights = Flights(butterfly, curve, params, nthread=1)
     start = time.perf_counter()
     record = flights.run(1)
     return time.perf_counter() - start, record.final_com_m[0]
 
 
-def naive_flight(params: simulation.FlightParams) -> tuple[float, np.ndarray]:
+def naive_flight(params: FlightParams) -> tuple[float, np.ndarray]:
     with_air = model.build(timestep_s=params.dt_s)
     vacuum = model.build(timestep_s=params.dt_s, with_plugin=False)
     curve = flapping.FlappingCurve.from_params(flapping.FlappingParams())
-    flights = simulation.Flights(with_air, curve, params, nthread=1)  # for the start state
+    flights = Flights(with_air, curve, params, nthread=1)  # for the start state
     m, data = vacuum.model, mujoco.MjData(vacuum.model)
     table = aero_reference.panel_table(m, bodies=[m.body(name).id for name in
                                                   (model.BODY, *model.WINGS)])
@@ -97,7 +99,7 @@ def main() -> None:
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args()
 
-    params = dataclasses.replace(simulation.FlightParams(), duration_s=args.duration,
+    params = dataclasses.replace(FlightParams(), duration_s=args.duration,
                                  altitude_limit_m=1e9)
     runs = {name: [] for name in AERO}
     for _ in range(args.repeat):  # alternating, so that all see the same machine

@@ -17,7 +17,8 @@ import time
 
 import numpy as np
 
-from papilio import config, evaluation
+from papilio.config import schema as config
+from papilio.experiments import evaluation
 
 try:
     from flight_speed import cpu_name

@@ -12,7 +12,9 @@ import pathlib
 import tempfile
 import time
 
-from papilio import cli, gltf, replay, video  # first: papilio sets MUJOCO_GL=egl when headless
+from papilio import cli
+from papilio.outputs import gltf, video
+from papilio.runs import replay  # first: papilio sets MUJOCO_GL=egl when headless
 
 import mujoco  # noqa: E402
 

@@ -51,7 +51,8 @@ def child(name: str, blocks: int, fast_mode: bool) -> None:
     from mujoco import rollout
 
     from compiled_speed import BLOCK_STEPS, step_models, worst_case
-    from papilio import config, engine_timer, fast
+    from papilio.config import schema as config, fast
+    from papilio.physics import engine_timer
 
     run_config = worst_case(fast.apply(config.from_dict({})) if fast_mode
                             else config.from_dict({}))

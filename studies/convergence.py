@@ -21,7 +21,7 @@ paper's dt (Euler): the rows measure the step's error, the paper's dt's
 included; a softer servo is a change of the model, not an error of the step.
 
 The corrected settings add the fast mode's two corrections of the step
-(papilio.fast: the air on the midpoint pose, the momentum hold); their
+(papilio.config.fast: the air on the midpoint pose, the momentum hold); their
 reference stays the uncorrected one, and the held-body force is measured
 without the hold (a held body is not free, and the hold's force is no force of
 the air); --corrected flies only those, putting their rows in place of a JSON
@@ -47,8 +47,15 @@ import time
 import mujoco
 import numpy as np
 
-from papilio import (analysis, config, controllers, drive, experiments, fast, fitness, model,
-                     networks, simulation)
+from papilio.compiled import drive
+from papilio.config import schema as config, fast
+from papilio.config import factory
+from papilio.control import controllers, networks
+from papilio.flight import analysis
+from papilio.flight.flights import Flights
+from papilio.flight.record import DISCARD
+from papilio.physics import model
+from papilio.tasks import fitness
 
 PAPER_DT_S = fitness.PAPER_DT_S
 INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -68,7 +75,7 @@ class Setting:
     servo_rad_s: float = 1.0e4
     integrator: str = "Euler"
     wing_rings: int | None = None  # None: the preset's
-    corrected: bool = False  # the fast mode's corrections of the step (papilio.fast)
+    corrected: bool = False  # the fast mode's corrections of the step (papilio.config.fast)
 
     def label(self) -> str:
         rings = "" if self.wing_rings is None else f", {self.wing_rings} rings"
@@ -96,12 +103,12 @@ def _with_integrator(butterfly: model.ButterflyModel, name: str) -> model.Butter
 
 
 def flights(rc: config.RunConfig, setting: Setting, vacuum: bool = False
-            ) -> simulation.Flights:
+            ) -> Flights:
     if vacuum:
         rc = dataclasses.replace(rc, aero=dataclasses.replace(rc.aero, rho_kg_m3=1e-12))
-    butterfly, curve = experiments.build(rc)
+    butterfly, curve = factory.build(rc)
     butterfly = _with_integrator(butterfly, setting.integrator)
-    return simulation.Flights(butterfly, curve, rc.flight, nthread=1)
+    return Flights(butterfly, curve, rc.flight, nthread=1)
 
 
 def held_force(preset: str, setting: Setting, before_step=None, lead_steps: float = 0.0
@@ -182,7 +189,7 @@ def cruise_fitness(setting: Setting) -> tuple[float, float]:
     if setting.integrator == "RK4":
         network = controllers.make(rc.controller, weights,
                                    f.butterfly.butterfly.feather_range_rad)
-        record = f.run(1, network, score=score, sink=simulation.DISCARD, power=True)
+        record = f.run(1, network, score=score, sink=DISCARD, power=True)
     else:
         record = drive.CompiledFlights(f, rc.controller, "cruise", rc.cruise, nthread=1).run(
             weights[None])
@@ -280,7 +287,7 @@ def plot(rows: list[dict], path: pathlib.Path, preset: str) -> None:
         ax.grid(alpha=0.3)
     for ax in axes[:3]:
         ax.set_yscale("log")
-    # the fast mode's bounds (papilio.fast.BOUNDS)
+    # the fast mode's bounds (papilio.config.fast.BOUNDS)
     for ax, bound in zip(axes, (1.0, 1.0, 1.0)):
         ax.axhline(bound, color="k", lw=0.8, ls=":")
     axes[3].axhline(1.05, color="k", lw=0.8, ls=":")

@@ -23,7 +23,9 @@ import pathlib
 
 import numpy as np
 
-from papilio import config, experiments, flapping, model
+from papilio.config import schema as config
+from papilio.physics import flapping, model
+from papilio.runs import folders as runs
 
 LITERATURE = {
     "forward speed (m/s)": "above 1 in an insectary (Dudley 1990); about 3 times that in the"
@@ -36,9 +38,9 @@ LITERATURE = {
 
 def figures(run: pathlib.Path, settle_s: float = 1.0) -> dict[str, float]:
     """The cruise figures of run's flight (SI units, angles in degrees)."""
-    run_config = config.load(run / experiments.CONFIG)
-    trajectory = np.load(run / experiments.TRAJECTORY)
-    summary = json.loads((run / experiments.SUMMARY).read_text())
+    run_config = config.load(run / runs.CONFIG)
+    trajectory = np.load(run / runs.TRAJECTORY)
+    summary = json.loads((run / runs.SUMMARY).read_text())
     curve = flapping.FlappingCurve.from_params(run_config.flapping)
     time = trajectory["time_s"]
     valid = np.isfinite(trajectory["com_m"][:, 0])
@@ -77,7 +79,7 @@ def figures(run: pathlib.Path, settle_s: float = 1.0) -> dict[str, float]:
     return result
 
 
-def plot(runs: list[pathlib.Path], path: pathlib.Path, settle_s: float = 1.0,
+def plot(run_dirs: list[pathlib.Path], path: pathlib.Path, settle_s: float = 1.0,
          beats: int = 5) -> None:
     """Altitude over the whole flight and pitch over beats wingbeats after
     settle_s, one line per run (labelled by its folder's name)."""
@@ -86,10 +88,10 @@ def plot(runs: list[pathlib.Path], path: pathlib.Path, settle_s: float = 1.0,
     import matplotlib.pyplot as plt
 
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6))
-    for run in runs:
-        trajectory = np.load(run / experiments.TRAJECTORY)
+    for run in run_dirs:
+        trajectory = np.load(run / runs.TRAJECTORY)
         period = flapping.FlappingCurve.from_params(
-            config.load(run / experiments.CONFIG).flapping).period_s
+            config.load(run / runs.CONFIG).flapping).period_s
         time, valid = trajectory["time_s"], np.isfinite(trajectory["com_m"][:, 2])
         top.plot(time[valid], trajectory["com_m"][valid, 2], lw=0.8, label=run.name)
         window = valid & (time >= settle_s) & (time <= settle_s + beats * period)

@@ -22,7 +22,11 @@ import pathlib
 import mujoco
 import numpy as np
 
-from papilio import aero, config, controllers, experiments, flapping, model, optimization
+from papilio.config import schema as config
+from papilio.control import controllers
+from papilio.experiments import optimization
+from papilio.physics import aero, flapping, model
+from papilio.runs import folders as runs
 
 
 def tow(run_config: config.RunConfig, weights: np.ndarray, pitch_rad: float, speed_m_s: float,
@@ -77,9 +81,9 @@ def main() -> None:
     parser.add_argument("run", type=pathlib.Path, help="an experiment 2 run folder")
     parser.add_argument("--plot", type=pathlib.Path, help="PNG of the forces against U")
     args = parser.parse_args()
-    run_config = config.load(args.run / experiments.CONFIG)
+    run_config = config.load(args.run / runs.CONFIG)
     weights = optimization.load_weights(args.run)
-    trajectory = np.load(args.run / experiments.TRAJECTORY)
+    trajectory = np.load(args.run / runs.TRAJECTORY)
     time, pitch = trajectory["time_s"], trajectory["pitch_rad"]
     cruise = (time >= time[-1] - 5.0) & np.isfinite(pitch)
     pitch_rad = float(pitch[cruise].mean())

@@ -9,7 +9,7 @@ against the optimiser's best (for a run trained on task.training_courses or
 task.training_starts, the mean H over those, as the optimiser scored it). The
 flights at the paper's dt and at a quarter of it take the paper's numerics: the
 step's own pose and no momentum hold, whatever corrections the run's fast mode
-had (papilio.fast).
+had (papilio.config.fast).
 
     .venv/bin/python studies/fast_replay.py RUN_DIR [RUN_DIR ...] [--json FILE]
 """
@@ -23,13 +23,17 @@ import pathlib
 
 import numpy as np
 
-from papilio import config, evaluation, experiments, fast, fitness, model, optimization
+from papilio.config import schema as config, fast
+from papilio.experiments import evaluation, optimization
+from papilio.physics import model
+from papilio.runs import folders as runs
+from papilio.tasks import fitness
 
 PAPER_DT_S = fitness.PAPER_DT_S
 
 
 def replay(run_dir: pathlib.Path) -> dict:
-    run_config = config.load(run_dir / experiments.CONFIG)
+    run_config = config.load(run_dir / runs.CONFIG)
     weights = optimization.load_weights(run_dir, run_config.controller)
     variant = run_config.optimize.fitness
     best = json.loads((run_dir / "summary.json").read_text())["final_best_H"]

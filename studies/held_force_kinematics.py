@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import convergence
 
-from papilio import config, model
+from papilio.config import schema as config
+from papilio.physics import model
 
 PAPER_DT_S = convergence.PAPER_DT_S
 SERVO_RAD_S = 3000.0

@@ -22,7 +22,9 @@ import pathlib
 
 import numpy as np
 
-from papilio import config, env, fast, fitness
+from papilio import env
+from papilio.config import schema as config, fast
+from papilio.tasks import fitness
 
 ENVS, STEPS, REPEATS = 256, 300, 10
 

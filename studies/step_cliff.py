@@ -3,7 +3,7 @@ fast mode's corrections.
 
 Flies an optimize run's best network on the compiled path (papilio.drive) over the run's
 training conditions, at 6, 4, 3, 2 and 1 paper steps, each with the corrections of the step
-(papilio.fast: the midpoint pose, the momentum hold) and without them, the run's servos
+(papilio.config.fast: the midpoint pose, the momentum hold) and without them, the run's servos
 throughout, and prints the mean H of each. A network whose H falls between two steps, or
 with the corrections off, flies at the edge of a cliff that the step or the corrections
 decide (README "Fast mode"):
@@ -18,14 +18,17 @@ import dataclasses
 import json
 import pathlib
 
-from papilio import config, evaluation, experiments, fast, fitness, optimization
+from papilio.config import schema as config, fast
+from papilio.experiments import evaluation, optimization
+from papilio.runs import folders as runs
+from papilio.tasks import fitness
 
 MULTIPLES = (6, 4, 3, 2, 1)
 """The steps flown, in paper steps (each divides the 1 ms control period)."""
 
 
 def cliff(run_dir: pathlib.Path) -> list[dict]:
-    run_config = config.load(run_dir / experiments.CONFIG)
+    run_config = config.load(run_dir / runs.CONFIG)
     weights = optimization.load_weights(run_dir, run_config.controller)
     rows = []
     for multiple in MULTIPLES:

@@ -25,7 +25,10 @@ import pathlib
 
 import numpy as np
 
-from papilio import config, controllers, experiments, fast, fitness
+from papilio.config import schema as config, fast
+from papilio.config import factory
+from papilio.control import controllers
+from papilio.tasks import fitness
 
 PAPER_DT_S = fitness.PAPER_DT_S
 FACTORS = (0.6, 1.0, 1.3, 1.6)
@@ -59,8 +62,8 @@ def flight(dt_s: float, factor: float, amplitude_rate_per_s: float,
     run = config.from_dict(table)
     if corrected:
         run = dataclasses.replace(run, aero=fast.corrected(run.aero))
-    butterfly, curve = experiments.build(run)
-    record = experiments.flights_of(run, butterfly, curve, nthread=1).run(
+    butterfly, curve = factory.build(run)
+    record = factory.flights_of(run, butterfly, curve, nthread=1).run(
         1, FixedStroke(factor))
     return record.com_m[0], record.pitch_rad[0]
 

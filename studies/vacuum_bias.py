@@ -19,7 +19,10 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from papilio import aero, analysis, flapping, model, simulation
+from papilio.flight import analysis
+from papilio.flight.flights import Flights
+from papilio.flight.params import FlightParams
+from papilio.physics import aero, flapping, model
 
 VACUUM = aero.AeroParams(rho_kg_m3=1e-12)
 """No air to speak of: the aerodynamic force is 1e-12 of its usual size."""
@@ -49,9 +52,9 @@ def bias(dt_s: float, integrator: str = "Euler", duration_s: float = 0.3,
     butterfly.model.opt.integrator = INTEGRATORS[integrator]
     curve = curve or flapping.FlappingCurve.from_params(flapping.FlappingParams())
     record_steps = max(1, round(1e-3 / dt_s))
-    params = dataclasses.replace(simulation.FlightParams(), duration_s=duration_s, dt_s=dt_s,
+    params = dataclasses.replace(FlightParams(), duration_s=duration_s, dt_s=dt_s,
                                  record_dt_s=record_steps * dt_s, altitude_limit_m=1e9)
-    record = simulation.Flights(butterfly, curve, params, nthread=1).run(1)
+    record = Flights(butterfly, curve, params, nthread=1).run(1)
     value = analysis.free_fall_departure(butterfly.model, record.qpos[0], params.record_dt_s)
     if np.isnan(value):
         raise SystemExit(f"dt {dt_s:g} s, {integrator}: the flight failed numerically")

@@ -2,7 +2,7 @@
 
 import pytest
 
-from papilio import flapping, model
+from papilio.physics import flapping, model
 
 
 @pytest.fixture(scope="session")

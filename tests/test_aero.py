@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from papilio import aero, aero_reference
+from papilio.physics import aero, aero_reference
 
 RHO, CD, G = 1.28, 2.2, 9.81
 
@@ -49,7 +49,7 @@ def _random_states(model, data, seed, count=25):
 
 @pytest.mark.parametrize("force_model", ["eq1", "quasisteady"])
 def test_plugin_matches_numpy_reference_on_random_states(force_model):
-    from papilio import model as butterfly_model
+    from papilio.physics import model as butterfly_model
     butterfly = butterfly_model.build(aero_params=aero.AeroParams(model=force_model))
     model = butterfly.model
     data = mujoco.MjData(model)
@@ -374,7 +374,7 @@ def test_rotational_and_added_mass_match_the_reference_on_random_states():
     """Both terms on the butterfly's wings, plugin against the numpy twin: the
     twin takes each panel's dv_n/dt as the backward difference of its own
     normal speeds (from MuJoCo's Jacobians) between two states dt apart."""
-    from papilio import model as butterfly_model
+    from papilio.physics import model as butterfly_model
     params = aero.AeroParams(model="quasisteady", rotational=True, added_mass=True)
     built = butterfly_model.build(aero_params=params, check_added_mass=False)
     model = built.model
@@ -556,8 +556,8 @@ def test_rotational_and_added_mass_need_the_quasisteady_model():
 def test_the_butterflys_added_mass_exceeds_its_wings_mass_and_is_refused():
     """The lagged added mass is unstable where m_a exceeds the mass that carries
     it; the swallowtail's wing carries about twice its own mass of air."""
-    from papilio import config as run_config
-    from papilio import model as butterfly_model
+    from papilio.config import schema as run_config
+    from papilio.physics import model as butterfly_model
     config = run_config.from_dict({"preset": "swallowtail"})
     params = dataclasses.replace(config.aero, added_mass=True)
     with pytest.raises(butterfly_model.ModelError, match="added mass of the wing"):

@@ -12,7 +12,10 @@ import numpy as np
 import pytest
 from mujoco import rollout
 
-from papilio import aero, config, experiments, simulation
+from papilio.config import schema as config
+from papilio.config import factory
+from papilio.flight.flights import Flights
+from papilio.physics import aero
 
 CASES = {
     "ooe2009, eq. 1": {},
@@ -45,12 +48,12 @@ def test_the_avx2_and_portable_loops_fly_the_same_bits(case):
     run_config = config.from_dict(CASES[case])
     run_config = dataclasses.replace(
         run_config, flight=dataclasses.replace(run_config.flight, duration_s=DURATION_S))
-    butterfly, curve = experiments.build(run_config)
+    butterfly, curve = factory.build(run_config)
     auto, portable = with_loops(butterfly.spec, "auto"), with_loops(butterfly.spec, "portable")
     assert loops_of(portable) == ("portable",)
     if loops_of(auto) != ("avx2",):
         pytest.skip("this CPU has no AVX2: both would run the portable loops")
-    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    flights = Flights(butterfly, curve, run_config.flight, nthread=1)
     state, control = flights.rollout_inputs()
     nstep = run_config.flight.nstep
     def fly(model: mujoco.MjModel) -> tuple[np.ndarray, aero.PanelForces]:
@@ -71,7 +74,7 @@ def test_the_avx2_and_portable_loops_fly_the_same_bits(case):
 
 
 def test_a_bad_loops_value_names_the_key():
-    butterfly, _ = experiments.build(config.from_dict({}))
+    butterfly, _ = factory.build(config.from_dict({}))
     with pytest.raises(ValueError, match="config 'loops' must be auto or portable, got 'fast'"):
         mujoco.MjData(with_loops(butterfly.spec, "fast"))
 

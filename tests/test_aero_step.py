@@ -8,8 +8,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from papilio import aero, aero_reference, config, experiments, fast, simulation
-from papilio import model as butterfly_model
+from papilio.config import schema as config, fast
+from papilio.config import factory
+from papilio.flight.flights import Flights
+from papilio.physics import aero, aero_reference
+from papilio.physics import model as butterfly_model
 
 from test_aero import BOX_PLATE, _random_states, plate_xml
 
@@ -52,9 +55,9 @@ def _vacuum_departure(momentum: bool) -> float:
                             "servo": {"natural_frequency_rad_s": fast.FAST_SERVO_RAD_S},
                             "flight": {"dt_s": fast.FAST_DT_S, "duration_s": 0.3,
                                        "record_dt_s": 1e-3, "altitude_limit_m": 1e9}})
-    butterfly, curve = experiments.build(run)
-    record = simulation.Flights(butterfly, curve, run.flight, nthread=1).run(1)
-    from papilio import analysis
+    butterfly, curve = factory.build(run)
+    record = Flights(butterfly, curve, run.flight, nthread=1).run(1)
+    from papilio.flight import analysis
     return analysis.free_fall_departure(butterfly.model, record.qpos[0], 1e-3)
 
 
@@ -91,7 +94,7 @@ def _flight_state(model, data):
 def test_the_hold_redoes_a_step_computed_twice_and_a_state_set_in_between():
     """mj_forward between two steps, or a velocity set after one at the start (as a
     flight's start does), changes nothing: the hold redoes that step's numbers."""
-    butterfly, _ = experiments.build(fast.apply(config.from_dict({})))
+    butterfly, _ = factory.build(fast.apply(config.from_dict({})))
     model = butterfly.model
     finals = []
     for prelude in ("none", "forward mid-flight", "forward at rest"):
@@ -116,8 +119,8 @@ def test_the_hold_travels_with_the_state_through_rollouts():
     """Two rollouts from one start, and one rollout in two halves, end in the same bits."""
     from mujoco import rollout
     run = fast.apply(config.from_dict({"flight": {"duration_s": 0.1}}))
-    butterfly, curve = experiments.build(run)
-    flights = simulation.Flights(butterfly, curve, run.flight, nthread=1)
+    butterfly, curve = factory.build(run)
+    flights = Flights(butterfly, curve, run.flight, nthread=1)
     state, control = flights.rollout_inputs()
     model = butterfly.model
     whole, _ = rollout.rollout(model, mujoco.MjData(model), state[None], control)

@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 from pygltflib import GLTF2
 
-from papilio import cli, model, replay
+from papilio import cli
+from papilio.physics import model
+from papilio.runs import replay
 
 pytestmark = pytest.mark.blender
 
@@ -74,7 +76,7 @@ def imported(tmp_path_factory):
     document = GLTF2().load(str(glb))
     document.scenes[0].extras = {}  # as a .glb from before papilio wrote them, or another tool
     document.save_binary(str(foreign))
-    script = importlib.util.find_spec("papilio.blender").origin
+    script = importlib.util.find_spec("papilio.outputs.blender").origin
     assert BPY_PYTHON.exists(), (f"{BPY_PYTHON} is missing: `make test` creates it (or set"
                                  " PAPILIO_BPY_PYTHON to a Python with bpy)")
     result = subprocess.run([str(BPY_PYTHON), "-c", INSPECT, script, str(glb), str(foreign),

@@ -7,7 +7,10 @@ import sys
 import numpy as np
 import pytest
 
-from papilio import cli, config, experiments
+from papilio import cli
+from papilio.config import schema as config
+from papilio.config import factory
+from papilio.runs import folders as runs
 
 SHORT = ["--duration", "0.2", "--quiet"]
 
@@ -21,28 +24,28 @@ def test_fly_writes_the_run_folder(tmp_path):
     code, out = fly(tmp_path, *SHORT)
     assert code == 0
     names = {p.name for p in out.iterdir()}
-    assert names == {experiments.CONFIG, experiments.TRAJECTORY, experiments.SUMMARY,
-                     *experiments.PLOTS}
-    summary = json.loads((out / experiments.SUMMARY).read_text())
+    assert names == {runs.CONFIG, runs.TRAJECTORY, runs.SUMMARY,
+                     *runs.FLY_PLOTS}
+    summary = json.loads((out / runs.SUMMARY).read_text())
     for key in ("sim_time_s", "steps", "terminated", "final_x_m", "final_z_m", "min_z_m",
                 "final_pitch_deg", "initial_pitch_deg", "mean_forward_speed_mps", "wall_s"):
         assert key in summary
     assert summary["steps"] == 2400 and summary["terminated"] == "time"
     assert summary["sim_time_s"] == pytest.approx(0.2)
-    trajectory = np.load(out / experiments.TRAJECTORY)
+    trajectory = np.load(out / runs.TRAJECTORY)
     assert trajectory["com_m"].shape == (201, 3)
     assert np.isfinite(trajectory["com_m"]).all()
-    for plot in experiments.PLOTS:
+    for plot in runs.FLY_PLOTS:
         assert (out / plot).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_config_reruns_to_the_same_bits(tmp_path):
     code, first = fly(tmp_path, *SHORT, name="first")
     assert code == 0
-    code, second = fly(tmp_path, "--config", str(first / experiments.CONFIG), "--quiet",
+    code, second = fly(tmp_path, "--config", str(first / runs.CONFIG), "--quiet",
                        name="second")
     assert code == 0
-    a, b = np.load(first / experiments.TRAJECTORY), np.load(second / experiments.TRAJECTORY)
+    a, b = np.load(first / runs.TRAJECTORY), np.load(second / runs.TRAJECTORY)
     for key in a.files:
         np.testing.assert_array_equal(a[key], b[key])
 
@@ -119,18 +122,19 @@ def test_streamed_trajectory_holds_the_bits_of_the_whole_flight(tmp_path, butter
     path.write_text("[flight]\nduration_s = 30.0\ndt_s = 1e-4\naltitude_limit_m = 1000.0\n")
     code, out = fly(tmp_path, "--config", str(path), "--quiet")
     assert code == 0
-    run_config = config.load(out / experiments.CONFIG)
-    fine, _ = experiments.build(run_config)
-    from papilio import simulation, trajectory
-    record = simulation.Flights(fine, curve, run_config.flight, nthread=1).run(1)
-    stored = np.load(out / experiments.TRAJECTORY)
+    run_config = config.load(out / runs.CONFIG)
+    fine, _ = factory.build(run_config)
+    from papilio.flight import trajectory
+    from papilio.flight.flights import Flights
+    record = Flights(fine, curve, run_config.flight, nthread=1).run(1)
+    stored = np.load(out / runs.TRAJECTORY)
     expected = trajectory.arrays(record)
     assert list(stored.keys()) == list(expected)
     for key, value in expected.items():
         np.testing.assert_array_equal(stored[key], value, err_msg=key)
     assert stored["time_s"].shape == (30_001,)
-    summary = json.loads((out / experiments.SUMMARY).read_text())
-    from papilio import analysis
+    summary = json.loads((out / runs.SUMMARY).read_text())
+    from papilio.flight import analysis
     for key, value in analysis.flight_summary(record).items():
         assert summary[key] == value, key
 

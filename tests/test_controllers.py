@@ -9,8 +9,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from papilio import (aero, cli, config, controllers, evaluation, fitness, model, optimization,
-                     simulation)
+from papilio import cli
+from papilio.config import schema as config
+from papilio.control import controllers
+from papilio.experiments import evaluation, optimization
+from papilio.flight import kinematics
+from papilio.flight.flights import Flights
+from papilio.flight.params import FlightParams, NUMERICAL, TIME
+from papilio.flight.record import FlightRecord
+from papilio.physics import aero, model
+from papilio.tasks import fitness
 
 SMALL_NET = controllers.ControllerParams(kind="mlp", hidden=(5, 3),
                                          inputs=("pitch", "altitude", "forward_velocity"),
@@ -114,8 +122,8 @@ class Modulator:
 
 
 def test_a_zero_mlp_flies_the_plain_curve_bit_for_bit(butterfly, curve):
-    params = simulation.FlightParams(duration_s=0.05)
-    flights = simulation.Flights(butterfly, curve, params, nthread=1)
+    params = FlightParams(duration_s=0.05)
+    flights = Flights(butterfly, curve, params, nthread=1)
     net = controllers.ControllerParams(kind="mlp", hidden=(3,))
     zero = controllers.MLPController(net, np.zeros(net.nweight), butterfly.butterfly
                                      .feather_range_rad)
@@ -128,9 +136,9 @@ def test_a_zero_mlp_flies_the_plain_curve_bit_for_bit(butterfly, curve):
 
 
 def test_flights_with_different_offsets_follow_their_own_curves(butterfly, curve):
-    params = simulation.FlightParams(duration_s=0.1)
+    params = FlightParams(duration_s=0.1)
     offsets = np.radians([-6.0, 6.0])
-    record = simulation.Flights(butterfly, curve, params, nthread=1).run(
+    record = Flights(butterfly, curve, params, nthread=1).run(
         2, Modulator(offsets, [0.9, 0.9]))
     target = record.flight_flap_target_rad
     centre = sum(curve.range_rad) / 2
@@ -149,16 +157,16 @@ def test_flights_with_different_offsets_follow_their_own_curves(butterfly, curve
 def test_the_stroke_rate_limits_spread_a_command_over_control_steps(butterfly, curve):
     # amplitude 0.8 and offset +5 deg asked from the start: at 10 /s and 100 deg/s the
     # stroke gets there in 0.02 s and 0.05 s, by 0.01 and 0.1 deg per 1 ms control step
-    params = simulation.FlightParams(duration_s=0.08, stroke_amplitude_rate_per_s=10.0,
+    params = FlightParams(duration_s=0.08, stroke_amplitude_rate_per_s=10.0,
                                      stroke_offset_rate_rad_s=math.radians(100.0))
-    record = simulation.Flights(butterfly, curve, params, nthread=1).run(
+    record = Flights(butterfly, curve, params, nthread=1).run(
         1, Modulator(np.radians([5.0]), [0.8]))
     amplitude, offset = record.flap_amplitude[0, :, 0], np.degrees(record.flap_offset_rad[0, :, 0])
     # record_dt = control_dt: sample k is the end of control step k's ramp
     steps = np.arange(len(amplitude))
     np.testing.assert_allclose(amplitude, np.maximum(1 - 0.01 * steps, 0.8), atol=1e-12)
     np.testing.assert_allclose(offset, np.minimum(0.1 * steps, 5.0), atol=1e-9)
-    unlimited = simulation.Flights(butterfly, curve, simulation.FlightParams(duration_s=0.08),
+    unlimited = Flights(butterfly, curve, FlightParams(duration_s=0.08),
                                    nthread=1).run(1, Modulator(np.radians([5.0]), [0.8]))
     assert unlimited.flap_amplitude[0, 1, 0] == pytest.approx(0.8)  # the first step reaches it
     # the limit ends where the command is met: the flights' strokes then agree
@@ -177,12 +185,12 @@ def test_a_stroke_rate_limit_must_be_positive(key, value):
 
 
 def test_extreme_modulation_keeps_the_target_inside_the_joint_range(butterfly, curve):
-    params = simulation.FlightParams(duration_s=0.05, record_dt_s=simulation.FlightParams().dt_s)
+    params = FlightParams(duration_s=0.05, record_dt_s=FlightParams().dt_s)
     net = controllers.ControllerParams(kind="mlp", hidden=(4,),
                                        flap_amplitude_range=(0.5, 2.0))
     rng = np.random.default_rng(4)
     weights = rng.normal(0, 100, (6, net.nweight))
-    record = simulation.Flights(butterfly, curve, params, nthread=1).run(
+    record = Flights(butterfly, curve, params, nthread=1).run(
         6, controllers.MLPController(net, weights, butterfly.butterfly.feather_range_rad))
     low, high = butterfly.butterfly.flap_range_rad
     target = record.flight_flap_target_rad[np.isfinite(record.flight_flap_target_rad)]
@@ -202,8 +210,8 @@ def test_velocity_observations_are_the_tracks_derivatives(butterfly, curve):
             seen.append(observation)
             return np.zeros(len(observation.flight))
 
-    params = simulation.FlightParams(duration_s=0.1, initial_velocity_m_s=(1.0, 0.0, 0.5))
-    record = simulation.Flights(butterfly, curve, params, nthread=1).run(1, Spy())
+    params = FlightParams(duration_s=0.1, initial_velocity_m_s=(1.0, 0.0, 0.5))
+    record = Flights(butterfly, curve, params, nthread=1).run(1, Spy())
     assert seen[0].forward_velocity_m_s[0] == pytest.approx(1.0, abs=1e-3)
     assert seen[0].vertical_velocity_m_s[0] == pytest.approx(0.5, abs=1e-3)
     assert len(seen) == len(record.time_s) - 1  # each sees the state of a sample
@@ -233,7 +241,7 @@ def held_loop(butterfly, curve, periods=3):
         data.ctrl[flap_ctrl] = command[step]
         mujoco.mj_step(held, data)
         if step >= len(time) - period:
-            servo.append(simulation.servo_power(held, data.actuator_force, data.qvel))
+            servo.append(kinematics.servo_power(held, data.actuator_force, data.qvel))
             panels = aero.panel_forces(held, data)
             wing = panels.body != held.body(model.BODY).id
             air.append(-np.sum(panels.force[wing] * panels.velocity[wing]))
@@ -251,8 +259,8 @@ def test_held_body_servo_power_is_the_power_the_wings_give_the_air(butterfly, cu
 
 
 def test_batch_servo_work_equals_a_plain_step_loop(butterfly, curve):
-    params = simulation.FlightParams(duration_s=0.02)
-    flights = simulation.Flights(butterfly, curve, params, nthread=1)
+    params = FlightParams(duration_s=0.02)
+    flights = Flights(butterfly, curve, params, nthread=1)
     record = flights.run(1, power=True)
     m = butterfly.model
     data = mujoco.MjData(m)
@@ -279,7 +287,7 @@ def cruise_record(cruise, tracks, work_j, terminated=None):
     """A FlightRecord of synthetic tracks: (forward_m, altitude_m) per step, (n, k) each."""
     forward, altitude = tracks
     n, k = forward.shape
-    return simulation.FlightRecord(
+    return FlightRecord(
         time_s=np.zeros(1), qpos=np.zeros((n, 1, 11)), com_m=np.zeros((n, 1, 3)),
         velocity_m_s=np.zeros((n, 1, 3)), pitch_rad=np.zeros((n, 1)),
         flap_rad=np.zeros((n, 1, 2)), feather_rad=np.zeros((n, 1, 2)),
@@ -288,7 +296,7 @@ def cruise_record(cruise, tracks, work_j, terminated=None):
         final_com_m=np.stack([forward[:, -1], np.zeros(n), altitude[:, -1]], axis=1),
         final_pitch_rad=np.zeros(n), steps=np.full(n, k),
         score=cruise(forward, altitude).sum(axis=1),
-        terminated=terminated or [simulation.TIME] * n, failure=[""] * n, dt_s=cruise.dt_s,
+        terminated=terminated or [TIME] * n, failure=[""] * n, dt_s=cruise.dt_s,
         positive_work_j=np.asarray(work_j, dtype=float), net_work_j=np.zeros(n))
 
 
@@ -309,8 +317,8 @@ def test_cruise_ranks_level_flight_at_the_target_speed_first():
     assert factors["level_fraction"][1] == pytest.approx(0.5, abs=1e-3)
     assert factors["speed_factor"][2] == pytest.approx(1 / (1 + (1.0 / 0.5) ** 2))
     assert factors["mean_positive_power_w_kg"] == pytest.approx([20, 20, 20, 80])
-    failed = cruise_record(cruise, tracks, [work] * 4, [simulation.NUMERICAL] + [
-        simulation.TIME] * 3)
+    failed = cruise_record(cruise, tracks, [work] * 4, [NUMERICAL] + [
+        TIME] * 3)
     assert cruise.flight_fitness(failed)[0] == -np.inf
 
 
@@ -515,9 +523,9 @@ def test_a_shared_output_and_its_side_are_refused(outputs):
 def test_body_roll_is_right_wing_down_positive():
     angle = 0.3  # about +x (forward): the left (y) side rises, the right wing goes down
     quat = np.array([math.cos(angle / 2), math.sin(angle / 2), 0.0, 0.0])
-    assert simulation.body_roll(quat) == pytest.approx(angle, abs=1e-15)
+    assert kinematics.body_roll(quat) == pytest.approx(angle, abs=1e-15)
     pitched = np.array([math.cos(0.2), 0.0, -math.sin(0.2), 0.0])  # nose up, no roll
-    assert simulation.body_roll(pitched) == pytest.approx(0.0, abs=1e-15)
+    assert kinematics.body_roll(pitched) == pytest.approx(0.0, abs=1e-15)
 
 
 class Sides:
@@ -538,8 +546,8 @@ def test_each_wing_follows_its_own_command_and_the_two_mirror(butterfly, curve):
     """The butterfly is mirror-symmetric: swapping the sides' commands mirrors the
     flight (y and roll change sign, x and z stay), to the 1e-6 m by which even a
     symmetric flight drifts sideways in 0.2 s (the meshes' float32 vertices)."""
-    params = simulation.FlightParams(duration_s=0.2)
-    flights = simulation.Flights(butterfly, curve, params, nthread=1)
+    params = FlightParams(duration_s=0.2)
+    flights = Flights(butterfly, curve, params, nthread=1)
     left = flights.run(1, Sides(np.radians([2.0, 8.0]), [0.8, 1.0]))
     right = flights.run(1, Sides(np.radians([8.0, 2.0]), [1.0, 0.8]))
     np.testing.assert_array_equal(left.feather_target_rad[0, -1], np.radians([2.0, 8.0]))
@@ -550,6 +558,6 @@ def test_each_wing_follows_its_own_command_and_the_two_mirror(butterfly, curve):
     np.testing.assert_allclose(right.com_m[0][:, [0, 2]], left.com_m[0][:, [0, 2]], atol=1e-5)
     np.testing.assert_allclose(right.com_m[0][:, 1], -left.com_m[0][:, 1], atol=1e-5)
     assert np.abs(left.com_m[0][:, 1]).max() > 1e-2  # it does move sideways
-    roll = [simulation.body_roll(r.qpos[0, :, 3:7]) for r in (left, right)]
+    roll = [kinematics.body_roll(r.qpos[0, :, 3:7]) for r in (left, right)]
     np.testing.assert_allclose(roll[1], -roll[0], atol=1e-4)
     assert np.abs(roll[0]).max() > math.radians(1)  # the sides' difference rolls it

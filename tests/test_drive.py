@@ -10,15 +10,26 @@ import mujoco
 import numpy as np
 import pytest
 
-from papilio import (_native, config, controllers, drive, evaluation, experiments, fitness,
-                     flapping, model, networks, simulation)
+from papilio import _native
+from papilio.compiled import drive
+from papilio.config import schema as config
+from papilio.config import factory
+from papilio.control import controllers, networks
+from papilio.experiments import evaluation
+from papilio.flight import kinematics
+from papilio.flight.flights import Flights
+from papilio.flight.params import FlightParams
+from papilio.flight.record import DISCARD
+from papilio.flight.stroke import FlapModulation, sides
+from papilio.physics import flapping, model
+from papilio.tasks import fitness
 
-SHORT = simulation.FlightParams(duration_s=0.3)
+SHORT = FlightParams(duration_s=0.3)
 
 
 def _python_and_compiled(run_config, weights=None, fitness_name="literal", n=1):
-    butterfly, curve = experiments.build(run_config)
-    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    butterfly, curve = factory.build(run_config)
+    flights = Flights(butterfly, curve, run_config.flight, nthread=1)
     score = fitness.make(fitness_name, run_config.flight, run_config.cruise,
                          run_config.butterfly.total_mass_kg)
     network = None
@@ -26,7 +37,7 @@ def _python_and_compiled(run_config, weights=None, fitness_name="literal", n=1):
         n = len(weights)
         network = controllers.make(run_config.controller, weights,
                                    butterfly.butterfly.feather_range_rad)
-    python = flights.run(n, network, score=score, sink=simulation.DISCARD, power=True)
+    python = flights.run(n, network, score=score, sink=DISCARD, power=True)
     compiled = drive.CompiledFlights(flights, run_config.controller if weights is not None
                                      else None, fitness_name, run_config.cruise, nthread=1)
     return python, compiled.run(weights, n=n)
@@ -45,7 +56,7 @@ def test_the_weights_offset_is_the_one_python_reads():
 @pytest.mark.parametrize("keyframes", ["flapping_ooe2009.csv", "flapping_swallowtail.csv"])
 def test_flapping_commands_have_the_python_paths_bits(butterfly, keyframes):
     curve = flapping.FlappingCurve.from_csv(keyframes, 10.0)
-    flight = simulation.FlightParams()
+    flight = FlightParams()
     compiled = drive.with_drive(butterfly, drive.plugin_config(butterfly, curve, flight))
     data = mujoco.MjData(compiled.model)
     time = np.arange(0, 2500) * flight.dt_s  # two wingbeats and a bit, every step
@@ -61,7 +72,7 @@ def test_flapping_commands_have_the_python_paths_bits(butterfly, keyframes):
 def test_a_fine_keyframe_table_has_the_python_paths_bits_too(butterfly):
     phase, angle = flapping.stroke_keyframes(0.4, -1.0, 1.2, per_stroke=200)  # 400 keyframes
     curve = flapping.FlappingCurve(phase, angle, 10.0)
-    flight = simulation.FlightParams()
+    flight = FlightParams()
     compiled = drive.with_drive(butterfly, drive.plugin_config(butterfly, curve, flight))
     time = np.arange(0, 1300) * flight.dt_s
     got = drive.curve_commands(compiled.model, mujoco.MjData(compiled.model), time)
@@ -71,8 +82,8 @@ def test_a_fine_keyframe_table_has_the_python_paths_bits_too(butterfly):
 
 def test_the_state_offsets_are_the_ones_the_plugin_writes():
     run_config = config.from_dict({"flight": {"duration_s": 0.05}})
-    butterfly, curve = experiments.build(run_config)
-    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    butterfly, curve = factory.build(run_config)
+    flights = Flights(butterfly, curve, run_config.flight, nthread=1)
     compiled = drive.CompiledFlights(flights, controllers.ControllerParams(), "literal")
     record = compiled.run(np.zeros((1, 25)))  # feathering at mid-range: (-5 + 20) / 2 deg
     m = compiled.butterfly.model
@@ -82,7 +93,7 @@ def test_the_state_offsets_are_the_ones_the_plugin_writes():
     data.plugin_state[sim_state.start + drive.WEIGHTS:sim_state.stop] = 0
     mujoco.mj_forward(m, data)
     row = data.plugin_state[sim_state]
-    np.testing.assert_allclose(row[drive.COM0], flights._com(flights.initial_qpos()),
+    np.testing.assert_allclose(row[drive.COM0], flights.com(flights.initial_qpos()),
                                atol=1e-15)
     assert row[drive.FEATHER] == pytest.approx(np.radians(7.5))
     assert row[drive.STEPS] == 0 and row[drive.STATUS] == 0
@@ -111,8 +122,8 @@ def test_compiled_flights_that_blow_up_end_on_the_warning_and_stable_ones_fly_on
     for servo, ending in ((2e6, "numerical_failure"), (None, "time")):
         run = config.from_dict({**table, **({"servo": {"natural_frequency_rad_s": servo}}
                                             if servo else {})})
-        butterfly, curve = experiments.build(run)
-        flights = simulation.Flights(butterfly, curve, run.flight, nthread=1)
+        butterfly, curve = factory.build(run)
+        flights = Flights(butterfly, curve, run.flight, nthread=1)
         record = drive.CompiledFlights(flights, nthread=1).run(n=3)
         assert record.terminated == [ending] * 3
         if servo:
@@ -171,8 +182,8 @@ def _mirrored(flap=True):
 @pytest.mark.parametrize("network", [_cruise, _per_side, _mirrored])
 def test_network_outputs_match_the_controller_on_the_same_state(network):
     run_config, weights = network()
-    butterfly, curve = experiments.build(run_config)
-    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    butterfly, curve = factory.build(run_config)
+    flights = Flights(butterfly, curve, run_config.flight, nthread=1)
     compiled = drive.CompiledFlights(flights, run_config.controller, "none")
     m = compiled.butterfly.model
     data = mujoco.MjData(m)
@@ -192,29 +203,29 @@ def test_network_outputs_match_the_controller_on_the_same_state(network):
         row = data.plugin_state[state]
         row[:] = 0
         row[drive.WEIGHTS:] = weights
-        row[drive.COM0] = flights._com(flights.initial_qpos())
+        row[drive.COM0] = flights.com(flights.initial_qpos())
         row[drive.STARTED] = 1
         row[drive.LAST_CONTROL] = -1
         mujoco.mj_forward(m, data)
-        altitude = flights._com(qpos)[2] - flights._com(flights.initial_qpos())[2]
-        forward, vertical = flights._com_velocity_xz(qpos[None], qvel[None])
+        altitude = flights.com(qpos)[2] - flights.com(flights.initial_qpos())[2]
+        forward, vertical = flights.com_velocity_xz(qpos[None], qvel[None])
         expected = network(controllers.Observation(
             time_s=step * run_config.flight.dt_s, flight=np.array([0]),
-            pitch_rad=simulation.body_pitch(qpos[None, 3:7]), altitude_m=np.array([altitude]),
+            pitch_rad=kinematics.body_pitch(qpos[None, 3:7]), altitude_m=np.array([altitude]),
             flap_rad=qpos[None, butterfly.flap_qpos[0]],
             flap_right_rad=qpos[None, butterfly.flap_qpos[1]],
             flap_state=np.array([float(curve.state(step * run_config.flight.dt_s))]),
             forward_velocity_m_s=forward, vertical_velocity_m_s=vertical,
-            pitch_rate_rad_s=-qvel[None, 4], roll_rad=simulation.body_roll(qpos[None, 3:7]),
+            pitch_rate_rad_s=-qvel[None, 4], roll_rad=kinematics.body_roll(qpos[None, 3:7]),
             roll_rate_rad_s=qvel[None, 3], yaw_rate_rad_s=qvel[None, 5]))
         # the stroke kept inside the joint, as the Python path keeps it
-        stroke = simulation._FlapModulation(1, curve, butterfly.butterfly.flap_range_rad, 12,
+        stroke = FlapModulation(1, curve, butterfly.butterfly.flap_range_rad, 12,
                                             run_config.flight.dt_s)
-        stroke.update(np.array([0]), simulation._sides(expected.flap_amplitude, 1),
-                      simulation._sides(expected.flap_offset_rad, 1))
+        stroke.update(np.array([0]), sides(expected.flap_amplitude, 1),
+                      sides(expected.flap_offset_rad, 1))
         row = data.plugin_state[state]
         np.testing.assert_allclose(row[drive.FEATHER],
-                                   simulation._sides(expected.feathering_rad, 1)[0], atol=1e-12)
+                                   sides(expected.feathering_rad, 1)[0], atol=1e-12)
         np.testing.assert_allclose(row[drive.AMPLITUDE][1::2], stroke._amplitude[0, :, 1],
                                    atol=1e-12)
         np.testing.assert_allclose(row[drive.OFFSET][1::2], stroke._offset[0, :, 1], atol=1e-12)
@@ -261,8 +272,8 @@ def test_a_stroke_rate_limit_meets_the_joint_as_on_the_python_path(butterfly):
     weights = 20 * weights  # outputs at their ranges' ends
     python, compiled = _python_and_compiled(run_config, weights[None], "cruise")
     np.testing.assert_allclose(compiled.final_com_m, python.final_com_m, atol=1e-9)
-    b, curve = experiments.build(run_config)
-    record = simulation.Flights(b, curve, run_config.flight, nthread=1).run(
+    b, curve = factory.build(run_config)
+    record = Flights(b, curve, run_config.flight, nthread=1).run(
         1, controllers.make(run_config.controller, weights[None], b.butterfly.feather_range_rad))
     low, high = b.butterfly.flap_range_rad
     a_max = (high - low) / (curve.range_rad[1] - curve.range_rad[0])
@@ -306,7 +317,7 @@ def test_mirror_takes_shared_outputs_only(butterfly, curve):
                                      outputs=("feathering_left",)).validate()
     mlp = controllers.ControllerParams(kind="mlp", hidden=(3,), inputs=("roll",),
                                        outputs=("feathering_left",))
-    cfg = drive.plugin_config(butterfly, curve, simulation.FlightParams(), mlp)
+    cfg = drive.plugin_config(butterfly, curve, FlightParams(), mlp)
     cfg["mirror"] = "true"
     with pytest.raises(drive.DriveError, match="config 'mirror' true takes outputs for both"):
         drive.with_drive(butterfly, cfg)
@@ -362,7 +373,7 @@ def test_compiled_generations_score_as_the_python_path():
 ])
 def test_a_malformed_config_fails_to_load_naming_the_key(butterfly, curve, key, value,
                                                          message):
-    cfg = drive.plugin_config(butterfly, curve, simulation.FlightParams(),
+    cfg = drive.plugin_config(butterfly, curve, FlightParams(),
                               controllers.ControllerParams(), np.zeros(25))
     cfg[key] = value
     with pytest.raises(drive.DriveError, match=message):
@@ -372,7 +383,7 @@ def test_a_malformed_config_fails_to_load_naming_the_key(butterfly, curve, key, 
 def test_a_shared_output_beside_its_side_fails_to_load(butterfly, curve):
     mlp = controllers.ControllerParams(kind="mlp", hidden=(3,), inputs=("roll",),
                                        outputs=("feathering_left", "flap_offset"))
-    cfg = drive.plugin_config(butterfly, curve, simulation.FlightParams(), mlp)
+    cfg = drive.plugin_config(butterfly, curve, FlightParams(), mlp)
     cfg["outputs"] = "feathering_left feathering"
     with pytest.raises(drive.DriveError, match="names 'feathering' for both wings and"
                                                " 'feathering_left' for one"):
@@ -385,7 +396,7 @@ def test_rk4_is_refused(curve):
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
     rk4 = dataclasses.replace(butterfly, spec=spec, model=spec.compile())
     with pytest.raises(drive.DriveError, match="one-stage integrator"):
-        drive.with_drive(rk4, drive.plugin_config(rk4, curve, simulation.FlightParams()))
+        drive.with_drive(rk4, drive.plugin_config(rk4, curve, FlightParams()))
 
 
 def test_weights_that_do_not_fit_the_mjcf_network_fail_to_load(tmp_path):
@@ -435,9 +446,9 @@ def test_a_fresh_mujoco_process_flies_the_written_model_through_rollout(tmp_path
 
 def test_the_external_mode_takes_the_hosts_commands_and_nothing_of_a_network(butterfly, curve):
     mlp = controllers.ControllerParams(kind="mlp")
-    plain = drive.plugin_config(butterfly, curve, simulation.FlightParams())
+    plain = drive.plugin_config(butterfly, curve, FlightParams())
     with pytest.raises(drive.DriveError, match="replaces the network"):
-        drive.external(drive.plugin_config(butterfly, curve, simulation.FlightParams(), mlp),
+        drive.external(drive.plugin_config(butterfly, curve, FlightParams(), mlp),
                        mlp)
     cfg = drive.external(plain, mlp)
     m = drive.with_drive(butterfly, cfg).model

@@ -5,7 +5,12 @@ import numpy as np
 import pytest
 from mujoco import rollout
 
-from papilio import config, drive, engine_timer, experiments, simulation
+from papilio.compiled import drive
+from papilio.config import schema as config
+from papilio.config import factory
+from papilio.flight.flights import Flights
+from papilio.flight.record import DISCARD
+from papilio.physics import engine_timer
 
 
 def _step_time(data: mujoco.MjData) -> float:
@@ -60,8 +65,8 @@ def test_a_timer_that_the_user_set_stays():
 
 def test_a_flight_is_the_same_to_the_bit_with_or_without_the_timer():
     run_config = config.from_dict({"flight": {"duration_s": 0.05}})
-    butterfly, curve = experiments.build(run_config)
-    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
+    butterfly, curve = factory.build(run_config)
+    flights = Flights(butterfly, curve, run_config.flight, nthread=1)
     m, data = butterfly.model, mujoco.MjData(butterfly.model)
     state, control = flights.rollout_inputs()
     timed, _ = rollout.rollout(m, data, state[None], control)
@@ -72,9 +77,9 @@ def test_a_flight_is_the_same_to_the_bit_with_or_without_the_timer():
 
 def test_papilio_runs_leave_the_timer_as_they_found_it():
     run_config = config.from_dict({"flight": {"duration_s": 0.01}})
-    butterfly, curve = experiments.build(run_config)
-    flights = simulation.Flights(butterfly, curve, run_config.flight, nthread=1)
-    flights.run(1, sink=simulation.DISCARD)
+    butterfly, curve = factory.build(run_config)
+    flights = Flights(butterfly, curve, run_config.flight, nthread=1)
+    flights.run(1, sink=DISCARD)
     assert engine_timer.installed()
     drive.CompiledFlights(flights, None, nthread=1).run(n=1)
     assert engine_timer.installed()

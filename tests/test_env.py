@@ -5,7 +5,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from papilio import course, drive, env, experiments
+from papilio import env
+from papilio.compiled import drive
+from papilio.config import factory
+from papilio.flight import course
 
 COURSE = [[0.3, 0.0, 0.0], [0.6, 0.1, 0.0], [0.8, 0.3, 0.0]]
 
@@ -42,8 +45,8 @@ def test_a_zero_action_flies_the_compiled_paths_flapping_only_flight():
         ended |= terminated | truncated
     state = vector._plugin[0, vector._state]
     rc = vector.run_config
-    butterfly, curve = experiments.build(rc)
-    flights = experiments.flights_of(rc, butterfly, curve)
+    butterfly, curve = factory.build(rc)
+    flights = factory.flights_of(rc, butterfly, curve)
     compiled = drive.CompiledFlights(flights, fitness_name="waypoints", nthread=1).run(n=1)
     assert int(state[drive.STEPS]) == compiled.steps[0]
     reached = state[drive.WEIGHTS + len(env.ACTIONS):][:3]
@@ -106,7 +109,7 @@ def test_the_vector_env_flies_a_config_given_in_place_of_its_own():
     config of the same shape at four paper steps without them, as given."""
     import dataclasses
 
-    from papilio import fast
+    from papilio.config import fast
     default = env.ButterflyVectorEnv(2, "cruise")
     assert default.control_steps == 2 and default.run_config.aero.momentum
     own = default.run_config

@@ -8,7 +8,9 @@ import sys
 import numpy as np
 import pytest
 
-from papilio import cli, config, experiments, fast
+from papilio import cli
+from papilio.config import schema as config, fast
+from papilio.runs import folders as runs
 
 STUDIES = pathlib.Path(__file__).resolve().parents[1] / "studies"
 
@@ -73,10 +75,10 @@ def test_a_stroke_reshaped_in_one_control_step_breaks_the_track_bound_a_rate_lim
 def test_fly_fast_records_the_fast_settings(tmp_path):
     out = tmp_path / "run"
     assert cli.main(["fly", "--fast", "--duration", "0.05", "--out", str(out), "--quiet"]) == 0
-    run = config.load(out / experiments.CONFIG)
+    run = config.load(out / runs.CONFIG)
     assert run.flight.dt_s == pytest.approx(fast.FAST_DT_S)
     assert run.servo.natural_frequency_rad_s == fast.FAST_SERVO_RAD_S
-    assert json.loads((out / experiments.SUMMARY).read_text())["terminated"] == "time"
+    assert json.loads((out / runs.SUMMARY).read_text())["terminated"] == "time"
 
 
 def test_fast_and_dt_do_not_mix(tmp_path, capsys):

@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from papilio import analysis, flapping
+from papilio.flight import analysis
+from papilio.physics import flapping
 
 
 def test_default_curve_spans_the_papers_range(curve):

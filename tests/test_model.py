@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from papilio import aero, model, morphology
+from papilio.physics import aero, model, morphology
 
 
 def test_preset_carries_the_papers_numbers():

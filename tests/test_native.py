@@ -10,7 +10,7 @@ STEP_WITH_MUJOCO_ONLY = textwrap.dedent("""
     import sys
     import mujoco
     import numpy as np
-    assert "papilio.model" not in sys.modules  # only the entry point ran
+    assert "papilio.physics.model" not in sys.modules  # only the entry point ran
     m = mujoco.MjModel.from_xml_path(sys.argv[1])
     d = mujoco.MjData(m)
     flap = [m.actuator(name).id for name in ("flap_left", "flap_right")]

@@ -5,14 +5,18 @@ import json
 import numpy as np
 import pytest
 
-from papilio import cli, config, experiments, networks, optimization
+from papilio import cli
+from papilio.config import schema as config
+from papilio.control import networks
+from papilio.experiments import optimization
+from papilio.runs import folders as runs
 
 
 def test_the_cruise_network_ships_with_its_config_and_source():
     assert "cruise" in networks.names()
     folder = networks.resolve("cruise")
     assert folder.parent == networks.NETWORK_DIR
-    run_config = config.load(folder / experiments.CONFIG)
+    run_config = config.load(folder / runs.CONFIG)
     assert run_config.preset == "swallowtail"
     assert run_config.controller.kind == "mlp"
     weights = optimization.load_weights(folder, run_config.controller)
@@ -33,9 +37,9 @@ def test_the_cruise_network_flies_level_for_ten_seconds(tmp_path):
     out = tmp_path / "cruise"
     assert cli.main(["fly", "--preset", "swallowtail", "--weights", "cruise", "--out", str(out),
                      "--quiet", "--threads", "2"]) == 0
-    summary = json.loads((out / experiments.SUMMARY).read_text())
+    summary = json.loads((out / runs.SUMMARY).read_text())
     assert summary["terminated"] == "time" and summary["sim_time_s"] == pytest.approx(10.0)
-    with np.load(out / experiments.TRAJECTORY) as arrays:
+    with np.load(out / runs.TRAJECTORY) as arrays:
         altitude = arrays["com_m"][:, 2]
     assert np.abs(altitude).max() <= 0.05
     assert 1.0 <= summary["cruise"]["mean_forward_speed_m_s"] <= 3.0

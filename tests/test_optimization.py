@@ -10,7 +10,10 @@ import time
 import numpy as np
 import pytest
 
-from papilio import cli, config, evaluation, optimization
+from papilio import cli
+from papilio.config import schema as config
+from papilio.experiments import evaluation, optimization
+from papilio.runs import folders as runs
 
 SMALL = """
 [flight]
@@ -42,7 +45,7 @@ def test_optimize_writes_the_run_folder(tmp_path):
     assert optimize(tmp_path, "--config", str(small_config(tmp_path))) == 0
     out = tmp_path / "run"
     for name in ("config.toml", "generations.jsonl", "checkpoint.json", "best_weights.json",
-                 "summary.json", "trajectory.npz", *optimization.PLOTS):
+                 "summary.json", "trajectory.npz", *runs.OPTIMIZE_PLOTS):
         assert (out / name).exists(), name
     summary = json.loads((out / "summary.json").read_text())
     for key in ("initial_best_H", "final_best_H", "best_forward_speed_mps", "best_final_z_m",
@@ -196,7 +199,7 @@ def test_a_run_can_start_from_another_runs_best_weights(tmp_path, capsys):
     assert optimize(tmp_path, "--config", str(small_config(tmp_path)), "--start",
                     str(tmp_path / "first"), out="second") == 0
     second = tmp_path / "second"
-    kept = json.loads((second / optimization.START_WEIGHTS).read_text())
+    kept = json.loads((second / runs.START_WEIGHTS).read_text())
     np.testing.assert_array_equal(kept["weights"], best)
     first_generation = json.loads(lines(second / "generations.jsonl")[0])
     initial = np.array(first_generation["positions"])  # flown: start + uniform(-1, 1)

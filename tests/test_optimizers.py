@@ -6,7 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from papilio import controllers, fitness, optimizers, simulation
+from papilio.control import controllers, optimizers
+from papilio.flight.flights import Flights
+from papilio.flight.params import ALTITUDE, FlightParams, NUMERICAL
+from papilio.flight.record import FlightRecord
+from papilio.tasks import fitness
 
 PARAMS = optimizers.SearchParams(particles=20, iterations=100)
 
@@ -138,22 +142,22 @@ def test_eq5_literal_and_corrected():
 
 
 def test_flight_fitness_is_minus_infinity_on_failure():
-    record = simulation.FlightRecord(
+    record = FlightRecord(
         time_s=np.zeros(1), qpos=np.zeros((2, 1, 11)), com_m=np.zeros((2, 1, 3)), velocity_m_s=np.zeros((2, 1, 3)),
         pitch_rad=np.zeros((2, 1)), flap_rad=np.zeros((2, 1, 2)), feather_rad=np.zeros((2, 1, 2)),
         flap_target_rad=np.zeros(1), feather_target_rad=np.zeros((2, 1, 2)),
         aero_force_n=np.zeros((2, 1, 3)), final_com_m=np.zeros((2, 3)),
         final_pitch_rad=np.zeros(2), steps=np.array([5, 5]), score=np.array([3.0, 4.0]),
-        terminated=[simulation.ALTITUDE, simulation.NUMERICAL], failure=["", "x"], dt_s=1.0)
+        terminated=[ALTITUDE, NUMERICAL], failure=["", "x"], dt_s=1.0)
     np.testing.assert_array_equal(fitness.flight_fitness(record), [3.0, -np.inf])
 
 
 def test_flight_score_sums_eq5_over_every_step(butterfly, curve):
     """The batch's running sum equals eq. 5 evaluated on the recorded track."""
     import dataclasses
-    params = dataclasses.replace(simulation.FlightParams(), duration_s=0.05,
-                                 record_dt_s=simulation.FlightParams().dt_s)
-    flights = simulation.Flights(butterfly, curve, params, nthread=1)
+    params = dataclasses.replace(FlightParams(), duration_s=0.05,
+                                 record_dt_s=FlightParams().dt_s)
+    flights = Flights(butterfly, curve, params, nthread=1)
     score = fitness.Eq5("literal", params.dt_s)
     record = flights.run(1, score=score)
     com = record.com_m[0, 1:]  # one sample per step
@@ -171,7 +175,7 @@ def test_cmaes_checkpoint_continues_in_another_process(tmp_path):
     whole, _ = run("cmaes", rastrigin, seed=2, generations=20)
     script = textwrap.dedent(f"""
         import json, numpy as np
-        from papilio import optimizers
+        from papilio.control import optimizers
         np.random.seed(12345)  # a different global state than the first process had
         def rastrigin(x):
             return -(10 * x.shape[1] + np.sum(x**2 - 10 * np.cos(2 * np.pi * x), axis=1))

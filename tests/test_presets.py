@@ -5,7 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from papilio import cli, config, experiments, flapping, presets
+from papilio import cli
+from papilio.config import schema as config, presets
+from papilio.physics import flapping
+from papilio.runs import folders as runs
 
 
 def test_every_preset_names_a_source_for_every_key_and_data_file():
@@ -91,7 +94,7 @@ def test_fly_with_the_swallowtail_preset(tmp_path):
     out = tmp_path / "run"
     assert cli.main(["fly", "--preset", "swallowtail", "--duration", "0.1", "--quiet",
                      "--out", str(out)]) == 0
-    run = config.load(out / experiments.CONFIG)
+    run = config.load(out / runs.CONFIG)
     assert run.preset == "swallowtail" and run.aero.model == "quasisteady"
     assert run.flight.initial_velocity_m_s[0] == 1.5
     assert math.isclose(run.flapping.frequency_hz, 10.0)

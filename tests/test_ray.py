@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 import ray
 
-from papilio import cli, config, evaluation
+from papilio import cli
+from papilio.config import schema as config
+from papilio.experiments import evaluation
 
 
 @pytest.fixture(scope="module")

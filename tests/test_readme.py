@@ -23,7 +23,7 @@ def test_readme_mjcf_example_falls_at_its_terminal_velocity():
 
 
 def test_readme_swallowtail_table_covers_every_key_of_the_preset():
-    from papilio import presets
+    from papilio.config import presets
     text = README.read_text()
     table = text[text.index("## The `swallowtail` preset"):text.index("## Aerodynamics")]
     for key in presets.sources("swallowtail"):  # rows name `section.key`, or `key` after one

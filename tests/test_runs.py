@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from papilio import optimization, runs
+from papilio.runs import folders as runs
 
 PAPILIO = [sys.executable, "-m", "papilio.cli"]
 
@@ -40,7 +40,7 @@ def _second(*args):
 
 
 def _generations(out):
-    path = out / optimization.LOG
+    path = out / runs.LOG
     return len(path.read_text().splitlines()) if path.exists() else 0
 
 
@@ -49,8 +49,8 @@ def test_a_second_optimize_on_a_folder_in_use_is_refused_naming_the_holder(tmp_p
     first = _start("optimize", "--out", str(out), "--particles", "2", "--iterations", "100000",
                    "--duration", "0.02", "--threads", "1")
     try:
-        _wait_for(lambda: (out / optimization.CHECKPOINT).exists(), "the first generation")
-        before = (out / optimization.LOG).read_text()
+        _wait_for(lambda: (out / runs.CHECKPOINT).exists(), "the first generation")
+        before = (out / runs.LOG).read_text()
         for args in (["optimize", "--out", str(out)], ["optimize", "--resume", str(out)],
                      ["fly", "--out", str(out), "--overwrite", "--duration", "0.02"]):
             result, _ = _second(*args)
@@ -58,7 +58,7 @@ def test_a_second_optimize_on_a_folder_in_use_is_refused_naming_the_holder(tmp_p
             assert f"in use by process {first.pid} (" in result.stderr, result.stderr
             assert "optimize --out" in result.stderr  # the holder's command line
         assert first.poll() is None  # the first run goes on, its log its own
-        assert (out / optimization.LOG).read_text().startswith(before)
+        assert (out / runs.LOG).read_text().startswith(before)
     finally:
         first.kill()
         first.wait()
@@ -74,7 +74,7 @@ def test_a_second_optimize_on_a_folder_in_use_is_refused_naming_the_holder(tmp_p
         resumed.send_signal(signal.SIGINT)
         _, stderr = resumed.communicate(timeout=60)
     assert "--resume" in stderr  # interrupted, with how to go on
-    records = [json.loads(line) for line in (out / optimization.LOG).read_text().splitlines()]
+    records = [json.loads(line) for line in (out / runs.LOG).read_text().splitlines()]
     assert [r["generation"] for r in records] == list(range(len(records)))
 
 

@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from papilio import stability
+from papilio.physics import stability
 
 RHO, CD = 1.28, 2.2
 

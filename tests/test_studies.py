@@ -7,7 +7,8 @@ import pathlib
 import numpy as np
 import pytest
 
-from papilio import config, controllers
+from papilio.config import schema as config
+from papilio.control import controllers
 
 STUDIES = pathlib.Path(__file__).resolve().parents[1] / "studies"
 
@@ -157,7 +158,7 @@ def test_a_mirrored_waypoints_network_flies_the_gust_course(tmp_path):
 def test_every_study_config_loads(path):
     # a study's config (or sweep spec) that no longer fits papilio fails here
     if "[sweep]" in path.read_text():
-        from papilio import sweep
+        from papilio.experiments import sweep
         sweep.load_spec(path)
     else:
         config.load(path)

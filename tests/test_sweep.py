@@ -16,7 +16,15 @@ import tomllib
 import numpy as np
 import pytest
 
-from papilio import cli, config, experiments, flapping, plots, runs, simulation, sweep
+from papilio import cli
+from papilio.config import schema as config
+from papilio.config import factory
+from papilio.experiments import sweep
+from papilio.flight.flights import Flights
+from papilio.flight.record import DISCARD
+from papilio.outputs import plots
+from papilio.physics import flapping
+from papilio.runs import folders as runs
 
 SHORT = '[base.flight]\nduration_s = 0.05\ndt_s = 1e-4\n'
 RESUMED = """[base.flight]
@@ -42,9 +50,9 @@ def rows(path):
 def fly_config(table):
     """sim_time_s, final x and final pitch of one flight of a config, flown here."""
     run_config = config.from_dict(table)
-    butterfly, curve = experiments.build(run_config)
-    record = simulation.Flights(butterfly, curve, run_config.flight, nthread=1).run(
-        1, sink=simulation.DISCARD)
+    butterfly, curve = factory.build(run_config)
+    record = Flights(butterfly, curve, run_config.flight, nthread=1).run(
+        1, sink=DISCARD)
     return (float(record.sim_time_s[0]), float(record.final_com_m[0, 0]),
             math.degrees(float(record.final_pitch_rad[0])))
 

@@ -1,4 +1,4 @@
-"""Tasks (papilio.tasks) and courses (papilio.course): fitness, termination,
+"""Tasks (papilio.tasks.registry) and courses (papilio.flight.course): fitness, termination,
 observations, the compiled path against the Python path, and bad input."""
 
 import dataclasses
@@ -8,7 +8,16 @@ import math
 import numpy as np
 import pytest
 
-from papilio import cli, config, controllers, course, drive, experiments, fitness, simulation, tasks
+from papilio import cli
+from papilio.compiled import drive
+from papilio.config import schema as config
+from papilio.config import factory
+from papilio.control import controllers
+from papilio.flight import course
+from papilio.flight.flights import Flights
+from papilio.flight.params import COMPLETE, NUMERICAL
+from papilio.flight.record import DISCARD, FlightRecord
+from papilio.tasks import fitness, registry as tasks
 
 COURSE = ((0.3, 0.0, 0.0), (0.6, 0.05, 0.0), (0.9, 0.1, 0.0))
 
@@ -42,7 +51,7 @@ def test_a_course_is_walked_in_order_within_its_radius():
 def test_the_waypoints_fitness_counts_points_closeness_and_time():
     points = course.Course(((1.0, 0, 0), (1.0, 1.0, 0)))
     score = fitness.Waypoints(points, duration_s=10.0)
-    record = simulation.FlightRecord(
+    record = FlightRecord(
         time_s=np.zeros(0), qpos=np.zeros((3, 0, 1)), com_m=np.zeros((3, 0, 3)),
         velocity_m_s=np.zeros((3, 0, 3)), pitch_rad=np.zeros((3, 0)),
         flap_rad=np.zeros((3, 0, 2)), feather_rad=np.zeros((3, 0, 2)), flap_target_rad=np.zeros(0),
@@ -60,12 +69,12 @@ def test_the_waypoints_fitness_counts_points_closeness_and_time():
 
 def test_the_compiled_path_flies_a_course_as_the_python_path():
     rc = _waypoints()
-    butterfly, curve = experiments.build(rc)
-    flights = experiments.flights_of(rc, butterfly, curve)
+    butterfly, curve = factory.build(rc)
+    flights = factory.flights_of(rc, butterfly, curve)
     weights = np.random.default_rng(3).normal(0, 0.3, (4, rc.controller.nweight))
     network = controllers.make(rc.controller, weights, butterfly.butterfly.feather_range_rad)
-    score = experiments.fitness_of(rc)
-    python = flights.run(4, network, score=score, sink=simulation.DISCARD)
+    score = factory.fitness_of(rc)
+    python = flights.run(4, network, score=score, sink=DISCARD)
     compiled = drive.CompiledFlights(flights, rc.controller, "waypoints", nthread=1).run(weights)
     assert compiled.terminated == python.terminated
     assert compiled.steps.tolist() == python.steps.tolist()
@@ -78,15 +87,15 @@ def test_the_compiled_path_flies_a_course_as_the_python_path():
 
 def test_a_flight_ends_on_the_step_it_passes_its_last_point():
     plain = _waypoints(duration_s=0.3)
-    butterfly, curve = experiments.build(plain)
-    free = simulation.Flights(butterfly, curve, plain.flight, nthread=1).run(1)
+    butterfly, curve = factory.build(plain)
+    free = Flights(butterfly, curve, plain.flight, nthread=1).run(1)
     # a single point on the flapping-only flight's own track, 0.2 s in
     point = tuple(free.com_m[0, 200])
     rc = _waypoints(duration_s=0.3, targets=(point,))
-    flights = experiments.flights_of(rc, butterfly, curve)
-    python = flights.run(1, sink=simulation.DISCARD)
+    flights = factory.flights_of(rc, butterfly, curve)
+    python = flights.run(1, sink=DISCARD)
     compiled = drive.CompiledFlights(flights, fitness_name="waypoints").run(n=1)
-    assert python.terminated == compiled.terminated == [simulation.COMPLETE]
+    assert python.terminated == compiled.terminated == [COMPLETE]
     assert python.steps.tolist() == compiled.steps.tolist()
     end = python.steps[0] * rc.flight.dt_s
     assert end < 0.2 and python.course_reached_s[0, 0] == pytest.approx(end)
@@ -110,8 +119,8 @@ def test_the_controller_sees_the_next_point_from_the_body():
     rc = _waypoints(duration_s=0.002, targets=((0.5, 0.0, 0.0),))
     rc = dataclasses.replace(rc, flight=dataclasses.replace(rc.flight,
                                                             initial_pitch_rad=math.radians(30)))
-    butterfly, curve = experiments.build(rc)
-    experiments.flights_of(rc, butterfly, curve).run(1, Spy(), sink=simulation.DISCARD)
+    butterfly, curve = factory.build(rc)
+    factory.flights_of(rc, butterfly, curve).run(1, Spy(), sink=DISCARD)
     first = seen[0]
     assert first.target_distance_m[0] == pytest.approx(0.5, abs=1e-12)
     assert first.target_forward[0] == pytest.approx(math.cos(math.radians(30)), abs=1e-12)
@@ -128,13 +137,13 @@ def test_the_gust_task_holds_course_and_altitude_on_both_paths():
     narrow = dataclasses.replace(rc, cruise=dataclasses.replace(rc.cruise,
                                                                 course_tolerance_m=1e-4))
     for setting in (rc, narrow):
-        butterfly, curve = experiments.build(setting)
-        flights = experiments.flights_of(setting, butterfly, curve)
+        butterfly, curve = factory.build(setting)
+        flights = factory.flights_of(setting, butterfly, curve)
         weights = np.random.default_rng(2).normal(0, 0.3, (2, setting.controller.nweight))
         network = controllers.make(setting.controller, weights,
                                    butterfly.butterfly.feather_range_rad)
-        score = experiments.fitness_of(setting)
-        python = flights.run(2, network, score=score, sink=simulation.DISCARD, power=True)
+        score = factory.fitness_of(setting)
+        python = flights.run(2, network, score=score, sink=DISCARD, power=True)
         compiled = drive.CompiledFlights(flights, setting.controller, "cruise",
                                          setting.cruise, nthread=1).run(weights)
         np.testing.assert_allclose(compiled.score, python.score, atol=1e-12)
@@ -201,18 +210,18 @@ def test_target_inputs_need_a_course():
 
 def test_each_flight_may_fly_its_own_course_on_both_paths():
     rc = _waypoints(duration_s=0.8)
-    butterfly, curve = experiments.build(rc)
-    flights = experiments.flights_of(rc, butterfly, curve)
+    butterfly, curve = factory.build(rc)
+    flights = factory.flights_of(rc, butterfly, curve)
     points = course.draws(seed=4, count=3, points=len(COURSE))
     weights = np.random.default_rng(8).normal(0, 0.3, (3, rc.controller.nweight))
     network = controllers.make(rc.controller, weights, butterfly.butterfly.feather_range_rad)
-    python = flights.run(3, network, sink=simulation.DISCARD, course_points=points)
+    python = flights.run(3, network, sink=DISCARD, course_points=points)
     compiled = drive.CompiledFlights(flights, rc.controller, "waypoints", nthread=1).run(
         weights, course_points=points)
     np.testing.assert_array_equal(compiled.course_points_m, points)
     np.testing.assert_allclose(compiled.course_reached_s, python.course_reached_s, atol=1e-12)
     assert compiled.steps.tolist() == python.steps.tolist()
-    score = experiments.fitness_of(rc)
+    score = factory.fitness_of(rc)
     np.testing.assert_allclose(score.flight_fitness(compiled), score.flight_fitness(python),
                                atol=1e-9)
     # the legs of each flight's own course set its closeness term
@@ -228,7 +237,7 @@ def test_training_courses_score_a_candidate_by_its_mean_over_them():
     points = rc.task.training_points()
     np.testing.assert_array_equal(points, course.draws(2, 3, len(COURSE)))
     weights = np.random.default_rng(9).normal(0, 0.3, (2, rc.controller.nweight))
-    from papilio import evaluation
+    from papilio.experiments import evaluation
     scored = evaluation.evaluate_chunk(config.dumps(rc), weights, "waypoints", 1)
     expected = []
     for row in weights:
@@ -253,7 +262,7 @@ def test_training_starts_score_a_candidate_by_its_mean_from_each_start_on_both_p
     assert np.abs(offsets).max() <= 0.2 and np.ptp(offsets[:, 0]) > 0.01
     np.testing.assert_array_equal(velocities, rc.task.training_velocities(rc.flight))
     weights = np.random.default_rng(3).normal(0, 0.3, (2, rc.controller.nweight))
-    from papilio import evaluation
+    from papilio.experiments import evaluation
     scored = evaluation.evaluate_chunk(config.dumps(rc), weights, "cruise", 1)
     python = dataclasses.replace(rc, optimize=dataclasses.replace(rc.optimize, compiled=False))
     np.testing.assert_allclose(evaluation.evaluate_chunk(config.dumps(python), weights,
@@ -306,12 +315,12 @@ def test_a_course_passed_before_a_failure_in_the_same_chunk_counts_on_both_paths
     paths end the flight there, complete."""
     rc = config.from_dict({"preset": "swallowtail",
                            "flight": {"duration_s": 0.5, "divergence_speed_m_s": 1.6}})
-    butterfly, curve = experiments.build(rc)
-    free = simulation.Flights(butterfly, curve, rc.flight, nthread=1).run(1)
-    assert free.terminated == [simulation.NUMERICAL] and free.steps[0] > 200
+    butterfly, curve = factory.build(rc)
+    free = Flights(butterfly, curve, rc.flight, nthread=1).run(1)
+    assert free.terminated == [NUMERICAL] and free.steps[0] > 200
     rc = tasks.apply(rc, "waypoints", ((0.105, 0.0, 0.0),))
-    flights = experiments.flights_of(rc, butterfly, curve)
-    python = flights.run(1, sink=simulation.DISCARD)
+    flights = factory.flights_of(rc, butterfly, curve)
+    python = flights.run(1, sink=DISCARD)
     compiled = drive.CompiledFlights(flights, fitness_name="waypoints").run(n=1)
-    assert python.terminated == compiled.terminated == [simulation.COMPLETE]
+    assert python.terminated == compiled.terminated == [COMPLETE]
     assert python.steps.tolist() == compiled.steps.tolist() == [41]

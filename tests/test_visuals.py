@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from pygltflib import GLTF2
 
-from papilio import cli, framing
+from papilio import cli
+from papilio.outputs import framing
 
 TOOLS = pathlib.Path(__file__).resolve().parents[1] / "web"
 
@@ -184,7 +185,7 @@ def test_bad_render_options_are_refused(run_dir, tmp_path, capsys):
 
 def _viewer_report(run_dirs, shot):
     """check_viewer.mjs's report of the viewer of run_dirs in headless Chromium."""
-    from papilio import viewer
+    from papilio.outputs import viewer
     server, _ = viewer.serve_in_thread(run_dirs, port=0)
     try:
         result = subprocess.run(["node", str(TOOLS / "check_viewer.mjs"),
@@ -228,7 +229,7 @@ def test_viewer_refuses_a_port_in_use(run_dir, capsys):
 
 
 def test_render_that_fails_midway_leaves_nothing(run_dir, tmp_path, monkeypatch):
-    from papilio import video
+    from papilio.outputs import video
 
     class Broken:
         calls = 0
@@ -278,7 +279,7 @@ def test_framing_rule_has_the_documented_numbers():
     assert (follow.view.azimuth_deg, follow.view.elevation_deg) == (50.0, -35.0)
     assert (wide.view.azimuth_deg, wide.view.elevation_deg) == (90.0, -20.0)
     assert framing.EDGE_MARGIN == 0.05
-    from papilio import morphology
+    from papilio.physics import morphology
     assert framing.wingspan_m(morphology.preset("ooe2009")) == pytest.approx(0.1125, abs=1e-4)
     # a wingspan at the distance of a share spans that share of the frame's width
     distance = framing.distance_for_wingspan(0.1, 0.25, 45.0, 4 / 3)
@@ -302,7 +303,7 @@ def test_spheres_fitted_by_the_framing_rule_touch_the_margin():
 
 def test_reach_holds_the_butterfly_in_any_pose():
     import mujoco
-    from papilio import model
+    from papilio.physics import model
     butterfly = model.build(with_plugin=False)
     m, data = butterfly.model, mujoco.MjData(butterfly.model)
     reach = framing.REACH * framing.wingspan_m(butterfly.butterfly)
@@ -345,7 +346,7 @@ def _coloured(frame, hue):
 
 
 def test_a_course_is_drawn_in_the_video_and_turns_green_when_passed(course_run, tmp_path):
-    from papilio import replay
+    from papilio.runs import replay
     flight = replay.load(course_run)
     summary = json.loads((course_run / "summary.json").read_text())
     assert summary["course"]["passed"] == 1
@@ -371,7 +372,7 @@ def test_a_flight_that_ends_on_its_last_point_ends_its_video_there(tmp_path):
                      str(targets), "--out", str(run), "--duration", "0.4", "--quiet"]) == 0
     summary = json.loads((run / "summary.json").read_text())
     assert summary["terminated"] == "course_complete"
-    from papilio import replay
+    from papilio.runs import replay
     flight = replay.load(run)  # passed after the last sample: shown passed at it
     assert flight.reached_s[0] > flight.duration_s == flight.shown_reached_s[0]
     out = tmp_path / "course.mp4"
@@ -382,7 +383,7 @@ def test_a_flight_that_ends_on_its_last_point_ends_its_video_there(tmp_path):
 
 
 def test_the_viewer_draws_each_courses_points(course_run, run_dir, tmp_path):
-    from papilio import viewer
+    from papilio.outputs import viewer
     files = viewer.site([course_run, run_dir])
     runs = json.loads(files["/api/runs"])
     assert len(runs[0]["targets"]) == 2 and "targets" not in runs[1]

@@ -1,4 +1,4 @@
-"""papilio.wind: the gust, turbulence and shear in papilio.aero against their numpy twin."""
+"""papilio.physics.wind: the gust, turbulence and shear in papilio.aero against their numpy twin."""
 
 import ctypes
 import dataclasses
@@ -8,7 +8,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from papilio import _native, aero, config, wind
+from papilio import _native
+from papilio.config import schema as config
+from papilio.physics import aero, wind
 from test_aero import BOX_PLATE, QS, plate_xml
 
 GUST = wind.GustParams(kind="1-cos", start_s=0.2, duration_s=0.5, velocity_m_s=(0.3, -0.5, 0.1))

@@ -7,13 +7,20 @@ import math
 import pathlib
 import sys
 
-from papilio import (aero, config, controllers, course, drive, evaluation, experiments, fast,
-                     fitness, flapping, gltf, model, morphology, networks, optimization,
-                     optimizers, presets, replay, runs, simulation, stability, sweep, tasks,
-                     trajectory, video, viewer)
+from papilio.compiled import drive
+from papilio.config import schema as config, fast, presets
+from papilio.config import factory
+from papilio.control import controllers, networks, optimizers
+from papilio.experiments import evaluation, fly as experiments, optimization, sweep
+from papilio.flight import course, trajectory
+from papilio.flight.params import SimulationError
+from papilio.outputs import gltf, video, viewer
+from papilio.physics import aero, flapping, model, morphology, stability
+from papilio.runs import replay, folders as runs
+from papilio.tasks import fitness, registry as tasks
 
 _ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
-           flapping.FlappingError, aero.AeroError, model.ModelError, simulation.SimulationError,
+           flapping.FlappingError, aero.AeroError, model.ModelError, SimulationError,
            optimization.OptimizationError, optimizers.OptimizerError, drive.DriveError,
            evaluation.ExecutorError, replay.ReplayError, video.VideoError, viewer.ViewerError,
            gltf.GltfError, trajectory.TrajectoryError, sweep.SweepError, tasks.TaskError,
@@ -60,7 +67,7 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
 
 def _add_task_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", metavar="|".join(tasks.NAMES),
-                        help="what the flight is for (papilio.tasks): its fitness, termination"
+                        help="what the flight is for (papilio.tasks.registry): its fitness, termination"
                              " and observations; a config with the paper's network gets the"
                              " task's mlp")
     parser.add_argument("--targets", type=pathlib.Path, metavar="FILE",
@@ -73,7 +80,7 @@ def _add_fast_option(parser: argparse.ArgumentParser) -> None:
                         help=f"fast mode: dt {fast.FAST_DT_S:.3g} s ({fast.FAST_MULTIPLE}x the"
                              f" paper's) with {fast.FAST_SERVO_RAD_S:g} rad/s servos and, for"
                              " optimize, the compiled drive; its errors stay within the bounds of"
-                             " papilio.fast (README, 'Fast mode')")
+                             " papilio.config.fast (README, 'Fast mode')")
 
 
 def _run_config(args: argparse.Namespace) -> config.RunConfig:
@@ -145,7 +152,7 @@ def _weights_config(args: argparse.Namespace) -> None:
         args.weights = networks.resolve(args.weights)  # a run folder or a shipped network
         optimization.load_weights(args.weights)  # a readable file, before its config
         if not args.config:  # fly the model the weights were found for
-            args.config = args.weights / experiments.CONFIG
+            args.config = args.weights / runs.CONFIG
             if args.preset:  # allowed where it is the weights' own
                 trained = config.load(args.config).preset
                 if args.preset != trained:
@@ -183,7 +190,7 @@ def _optimize(args: argparse.Namespace) -> int:
                 or args.task or args.targets or any(value is not None for value in given)):
             raise config.ConfigError("--resume continues a run with its own config.toml:"
                                      " give no other settings")
-        run_config = config.load(args.resume / experiments.CONFIG)
+        run_config = config.load(args.resume / runs.CONFIG)
         out = args.resume
     else:
         run_config = _run_config(args)
@@ -337,7 +344,7 @@ def _model(args: argparse.Namespace) -> int:
     run_config = _run_config(args)
     weights = (optimization.load_weights(args.weights, run_config.controller)
                if args.weights else None)
-    butterfly, curve = experiments.build(run_config)
+    butterfly, curve = factory.build(run_config)
     what = "no drive (set ctrl yourself)"
     if not args.no_drive:
         butterfly = drive.standalone(butterfly, curve, run_config, weights)

@@ -17,13 +17,13 @@ the servos forward, walks the course and ends a flight as the tasks do.
 **Action** ``Box(-1, 1, (6,))``, dimensionless: feathering of the left and
 right wing, flapping offset left and right, amplitude factor left and right,
 each mapped linearly from [-1, 0] and [0, 1] onto [low, nominal] and
-[nominal, high] of its range (papilio.controllers.ControllerParams: feathering
+[nominal, high] of its range (papilio.control.controllers.ControllerParams: feathering
 the joint's range around 0 rad, offset +/- 20 deg around 0, amplitude 0.6 to
 1.6 around 1), so 0 flies the flapping curve unmodulated with feathering 0.
 
 **Observation** ``Box(-inf, inf, (k,))``: the task's mlp inputs in the order
-of papilio.tasks.TASKS[task].inputs, each divided by its scale
-(papilio.controllers.INPUTS): pitch and roll / (pi/2) rad, altitude / 0.1 m,
+of papilio.tasks.registry.TASKS[task].inputs, each divided by its scale
+(papilio.control.controllers.INPUTS): pitch and roll / (pi/2) rad, altitude / 0.1 m,
 forward and vertical velocity / 2 and 1 m/s, pitch, roll and yaw rate / 30, 30
 and 10 rad/s, the flapping state (+1 up, -1 down), and for waypoints the next
 point's direction in the body frame (a unit vector) and its distance / 1 m.
@@ -48,8 +48,14 @@ import numpy as np
 from gymnasium import spaces
 from mujoco import batch as mjbatch
 
-from papilio import (config, controllers, course, drive, engine_timer, experiments, fast,
-                     simulation, tasks)
+from papilio.compiled import drive
+from papilio.config import schema as config, fast
+from papilio.config import factory
+from papilio.control import controllers
+from papilio.flight import course
+from papilio.flight import observation
+from papilio.physics import engine_timer
+from papilio.tasks import registry as tasks
 
 ENVS = {"papilio/Cruise-v0": "cruise", "papilio/Waypoints-v0": "waypoints"}
 """The registered ids and their tasks."""
@@ -58,7 +64,7 @@ ACTIONS = drive.EXTERNAL
 DEFAULT_DURATION_S = 5.0
 """An episode's flight time unless given, s."""
 COURSE_POINTS = 4
-"""Points of a random course (Waypoints-v0; papilio.course.draw)."""
+"""Points of a random course (Waypoints-v0; papilio.flight.course.draw)."""
 
 
 class EnvError(ValueError):
@@ -92,7 +98,7 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
       duration_s: an episode's flight time, s.
       use_fast: the fast mode's step (default) or the paper's.
       targets_m: a fixed course for every episode, (K, 3) m; None: a random one
-        (papilio.course.draw) for each episode (waypoints).
+        (papilio.flight.course.draw) for each episode (waypoints).
       nthread: Batch threads (0: one per CPU).
       run_config: the config to fly instead of run_config_for(task, preset,
         duration_s, use_fast)'s: one of that shape with another step, servos or
@@ -119,8 +125,8 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
             self.run_config.validate()
         self.fixed_course = targets_m
         rc = self.run_config
-        butterfly, self.curve = experiments.build(rc)
-        self.flights = experiments.flights_of(rc, butterfly, self.curve, nthread=nthread)
+        butterfly, self.curve = factory.build(rc)
+        self.flights = factory.flights_of(rc, butterfly, self.curve, nthread=nthread)
         self.ntarget = len(rc.task.targets_m) if rc.task.flies_course else 0
         course_ = rc.task.course if rc.task.flies_course else None
         cfg = drive.external(drive.plugin_config(
@@ -182,7 +188,7 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         """(n,) k + (1 - d / l) of each flight (k = K once all are passed)."""
         state = self._plugin[:, self._state]
         nxt = state[:, drive.NEXT_TARGET].astype(int)
-        com = self.flights._com(self._qpos) - state[:, drive.COM0]
+        com = self.flights.com(self._qpos) - state[:, drive.COM0]
         points = self._points()
         rows = np.arange(self.num_envs)
         index = np.minimum(nxt, self.ntarget - 1)
@@ -193,28 +199,18 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
     def _observe(self) -> np.ndarray:
         qpos, qvel = np.array(self._qpos), np.array(self._qvel)
         state = self._plugin[:, self._state]
-        com = self.flights._com(qpos)
-        forward, vertical = self.flights._com_velocity_xz(qpos, qvel)
-        time = self._time.ravel()
-        values = {
-            "pitch_rad": simulation.body_pitch(qpos[:, 3:7]),
-            "roll_rad": simulation.body_roll(qpos[:, 3:7]),
-            "altitude_m": com[:, 2] - state[:, drive.COM0][:, 2],
-            "flap_rad": qpos[:, self.butterfly.flap_qpos[0]],
-            "flap_state": self.curve.state(time),
-            "forward_velocity_m_s": forward, "vertical_velocity_m_s": vertical,
-            "pitch_rate_rad_s": -qvel[:, 4], "roll_rate_rad_s": qvel[:, 3],
-            "yaw_rate_rad_s": qvel[:, 5]}
+        com = self.flights.com(qpos)
+        target = None
         if self.ntarget:
             nxt = np.minimum(state[:, drive.NEXT_TARGET].astype(int), self.ntarget - 1)
-            point = self._points()[np.arange(self.num_envs), nxt]
-            seen = simulation._rotate(simulation._conjugate(qpos[:, 3:7]),
-                                      point - (com - state[:, drive.COM0]))
-            distance = np.linalg.norm(seen, axis=1)
-            direction = seen / np.maximum(distance, 1e-12)[:, None]
-            values.update(target_forward=direction[:, 0], target_left=direction[:, 1],
-                          target_up=direction[:, 2], target_distance_m=distance)
-        return np.stack([values[item.field] / item.scale for item in self.inputs], axis=1)
+            target = self._points()[np.arange(self.num_envs), nxt]
+        seen = observation.observe(
+            self.butterfly, qpos, time_s=0.0, flights=np.arange(self.num_envs),
+            altitude_m=com[:, 2] - state[:, drive.COM0][:, 2],
+            flap_state=self.curve.state(self._time.ravel()), qvel=qvel,
+            velocity_xz=self.flights.com_velocity_xz(qpos, qvel),
+            com_m=com - state[:, drive.COM0], target_m=target)
+        return controllers.input_signal(seen, self.inputs)
 
     def _commands(self, action: np.ndarray) -> np.ndarray:
         action = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
@@ -254,7 +250,7 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
                   & ~failed)
         rc = self.run_config
         if self.task == "cruise":
-            forward, _ = self.flights._com_velocity_xz(np.array(self._qpos),
+            forward, _ = self.flights.com_velocity_xz(np.array(self._qpos),
                                                        np.array(self._qvel))
             speed = 1.0 / (1.0 + ((forward - rc.cruise.target_speed_m_s)
                                   / rc.cruise.speed_tolerance_m_s) ** 2)

@@ -16,12 +16,13 @@ import pathlib
 
 import numpy as np
 
-from papilio import config, experiments
+from papilio.config import schema as config
+from papilio.runs import folders as runs
 
 
 def deviation(run_dir: pathlib.Path) -> dict:
-    run_config = config.load(run_dir / experiments.CONFIG)
-    with np.load(run_dir / experiments.TRAJECTORY) as arrays:
+    run_config = config.load(run_dir / runs.CONFIG)
+    with np.load(run_dir / runs.TRAJECTORY) as arrays:
         time, com = arrays["time_s"], arrays["com_m"]
     valid = np.isfinite(com[:, 0])
     time, com = time[valid], com[valid]

@@ -19,12 +19,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from papilio import config, experiments, replay  # noqa: E402
+from papilio.config import schema as config
+from papilio.runs import replay  # noqa: E402
+from papilio.runs import folders as runs
 
 
 def course_figure(run_dir: pathlib.Path, out: pathlib.Path) -> None:
     flight = replay.load(run_dir)
-    with np.load(run_dir / experiments.TRAJECTORY) as arrays:
+    with np.load(run_dir / runs.TRAJECTORY) as arrays:
         com = arrays["com_m"]
     com = com[np.isfinite(com[:, 0])]
     start = flight.com_track(np.zeros(1))[0]
@@ -49,8 +51,8 @@ def course_figure(run_dir: pathlib.Path, out: pathlib.Path) -> None:
 def gust_figure(run_dirs: list[pathlib.Path], out: pathlib.Path) -> None:
     figure, (altitude, sideways) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     for run_dir in run_dirs:
-        run_config = config.load(run_dir / experiments.CONFIG)
-        with np.load(run_dir / experiments.TRAJECTORY) as arrays:
+        run_config = config.load(run_dir / runs.CONFIG)
+        with np.load(run_dir / runs.TRAJECTORY) as arrays:
             time, com = arrays["time_s"], arrays["com_m"]
         gust = run_config.aero.gust
         label = f"{run_dir.name}: gust {list(gust.velocity_m_s)} m/s"

@@ -1,7 +1,7 @@
 """A waypoints network on courses it never saw: success rate and miss distance.
 
 Flies an optimize run's best network over COURSES random courses drawn from
-another seed than its training courses (papilio.course.draws), on the compiled
+another seed than its training courses (papilio.flight.course.draws), on the compiled
 path with the run's own settings and, as a check of how much the result
 depends on the numerics, on the Python path (the same flight to rounding) and
 on the compiled path at the paper's dt (the run's servos); a course counts as done when all its
@@ -20,12 +20,18 @@ import pathlib
 
 import numpy as np
 
-from papilio import (config, controllers, course, evaluation, experiments, fitness, optimization,
-                     simulation)
+from papilio.config import schema as config
+from papilio.config import factory
+from papilio.control import controllers
+from papilio.experiments import evaluation, optimization
+from papilio.flight import course
+from papilio.flight.record import DISCARD
+from papilio.runs import folders as runs
+from papilio.tasks import fitness
 
 
 def fly(run_dir: pathlib.Path, seed: int, count: int) -> dict:
-    run_config = config.load(run_dir / experiments.CONFIG)
+    run_config = config.load(run_dir / runs.CONFIG)
     if run_config.task.name != "waypoints":
         raise SystemExit(f"{run_dir} was trained for task {run_config.task.name!r}, not"
                          " waypoints")
@@ -39,14 +45,14 @@ def fly(run_dir: pathlib.Path, seed: int, count: int) -> dict:
     rows = np.repeat(weights[None], count, axis=0)
     score = evaluation.fitness_for(toml, "waypoints")
     result = {"run": str(run_dir), "seed": seed, "courses": count}
-    butterfly, curve = experiments.build(run_config)
-    flights = experiments.flights_of(run_config, butterfly, curve)
+    butterfly, curve = factory.build(run_config)
+    flights = factory.flights_of(run_config, butterfly, curve)
     paths = {
         "compiled": lambda: evaluation.compiled_for(toml, "waypoints", 0).run(
             rows, course_points=points),
         "python": lambda: flights.run(count, controllers.make(
             run_config.controller, rows, butterfly.butterfly.feather_range_rad),
-            sink=simulation.DISCARD, course_points=points),
+            sink=DISCARD, course_points=points),
         "paper_dt": lambda: evaluation.compiled_for(paper_dt, "waypoints", 0).run(
             rows, course_points=points),
     }

@@ -1,0 +1,55 @@
+"""The `papilio` command's parser and entry point: one subcommand per verb, and each
+error of the library as one line with exit status 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from papilio.cli import flights, outputs, training
+from papilio.compiled import drive
+from papilio.config import schema as config
+from papilio.control import optimizers
+from papilio.experiments import evaluation, optimization, sweep
+from papilio.flight import course, trajectory
+from papilio.flight.params import SimulationError
+from papilio.outputs import gltf, video, viewer
+from papilio.physics import aero, flapping, model, morphology
+from papilio.runs import folders as runs
+from papilio.runs import replay
+from papilio.tasks import registry as tasks
+
+ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
+          flapping.FlappingError, aero.AeroError, model.ModelError, SimulationError,
+          optimization.OptimizationError, optimizers.OptimizerError, drive.DriveError,
+          evaluation.ExecutorError, replay.ReplayError, video.VideoError, viewer.ViewerError,
+          gltf.GltfError, trajectory.TrajectoryError, sweep.SweepError, tasks.TaskError,
+          course.CourseError, OSError)
+"""The errors that reach the user as one message (their text says what to do)."""
+
+
+def parser() -> argparse.ArgumentParser:
+    main_parser = argparse.ArgumentParser(
+        prog="papilio", description="Physics-based butterfly flight (Ooe et al.'s model).")
+    commands = main_parser.add_subparsers(dest="command", required=True)
+    flights.add_fly(commands)
+    training.add_optimize(commands)
+    training.add_sweep(commands)
+    outputs.add_render(commands)
+    outputs.add_export(commands)
+    outputs.add_view(commands)
+    flights.add_model(commands)
+    flights.add_stability(commands)
+    return main_parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except ERRORS as error:
+        print(f"papilio: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("papilio: interrupted; nothing was written", file=sys.stderr)
+        return 130

@@ -1,0 +1,151 @@
+"""Options that several commands share, and the run config they give."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import pathlib
+import sys
+
+from papilio.config import fast, presets
+from papilio.config import schema as config
+from papilio.control import networks
+from papilio.experiments import optimization
+from papilio.flight import course
+from papilio.runs import folders as runs
+from papilio.tasks import registry as tasks
+
+
+def positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text}")
+    return value
+
+
+def count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError("must be an integer >= 0")
+    return value
+
+
+def port(text: str) -> int:
+    value = count(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError("must be a port number, 0 to 65535")
+    return value
+
+
+def add_config_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", type=pathlib.Path,
+                        help="TOML run configuration (see a run folder's config.toml)")
+    parser.add_argument("--preset", choices=presets.names(),
+                        help="preset (default: ooe2009, the paper's, or the config's)")
+    parser.add_argument("--duration", type=positive, metavar="S",
+                        help="flight time, s (default 10)")
+    parser.add_argument("--dt", type=positive, metavar="S",
+                        help="physics time step, s (default 1/1.2e4 = 8.33e-5)")
+
+
+def add_task_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", metavar="|".join(tasks.NAMES),
+                        help="what the flight is for (papilio.tasks.registry): its fitness, termination"
+                             " and observations; a config with the paper's network gets the"
+                             " task's mlp")
+    parser.add_argument("--targets", type=pathlib.Path, metavar="FILE",
+                        help="the waypoints task's course: a CSV of x, y, z rows (m, relative"
+                             " to the start)")
+
+
+def add_fast_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fast", action="store_true",
+                        help=f"fast mode: dt {fast.FAST_DT_S:.3g} s ({fast.FAST_MULTIPLE}x the"
+                             f" paper's) with {fast.FAST_SERVO_RAD_S:g} rad/s servos and, for"
+                             " optimize, the compiled drive; its errors stay within the bounds of"
+                             " papilio.config.fast (README, 'Fast mode')")
+
+
+def run_config_of(args: argparse.Namespace) -> config.RunConfig:
+    overrides: dict = {}
+    if args.preset and args.config:
+        raise config.ConfigError(
+            "--preset and --config (or --weights, which brings its run's config) do not mix:"
+            " a config file names its own preset (preset = \"...\")")
+    if args.preset:
+        overrides["preset"] = args.preset
+    flight = {}
+    if args.duration is not None:
+        flight["duration_s"] = args.duration
+    if args.dt is not None:
+        flight["dt_s"] = args.dt
+    if getattr(args, "record_dt", None) is not None:
+        flight["record_dt_s"] = args.record_dt
+    if flight:
+        overrides["flight"] = flight
+    base = config.load(args.config) if args.config else None
+    run_config = config.from_dict(overrides, base)
+    task, targets = getattr(args, "task", None), getattr(args, "targets", None)
+    if targets is not None and (task or run_config.task.name) != "waypoints":
+        raise tasks.TaskError("--targets gives the waypoints task's course: add --task waypoints")
+    if getattr(args, "weights", None) and task is not None:
+        tasks.check_weights(run_config, task)  # the config is the weights' own
+    if task is not None or targets is not None:
+        run_config = tasks.apply(run_config, task or run_config.task.name,
+                                 course.load(targets) if targets is not None else None)
+    if getattr(args, "fast", False):
+        if args.dt is not None:
+            raise config.ConfigError(f"--fast sets the time step ({fast.FAST_DT_S:.4g} s):"
+                                     " give --fast or --dt, not both")
+        run_config = fast.apply(run_config)
+    return run_config
+
+
+def warn_of_fast_mode_limits(args: argparse.Namespace, run_config: config.RunConfig) -> None:
+    """Where --fast runs a controller that reshapes the stroke without a rate limit."""
+    if getattr(args, "fast", False) and fast.unlimited_stroke(run_config):
+        print("papilio: warning: the controller reshapes the stroke with no rate limit, and"
+              " the fast mode's error bounds do not hold for that (README, 'Fast mode'):"
+              " set [flight] stroke_amplitude_rate_per_s and stroke_offset_rate_deg_s,"
+              " e.g. 10 and 400", file=sys.stderr)
+
+
+class ProgressBar:
+    """A tqdm bar of physics steps, fed by Flights.run's progress callback."""
+
+    def __init__(self) -> None:
+        self._bar = None
+
+    def __call__(self, done: int, total: int) -> None:
+        if self._bar is None:
+            from tqdm import tqdm
+            self._bar = tqdm(total=total, unit="step", unit_scale=True, desc="flight",
+                             file=sys.stderr)
+        self._bar.update(done - self._bar.n)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def weights_config(args: argparse.Namespace) -> None:
+    """With --weights: resolve it (a run folder or a shipped network) and, without
+    --config, take the config the weights were trained with."""
+    if args.weights:
+        args.weights = networks.resolve(args.weights)  # a run folder or a shipped network
+        optimization.load_weights(args.weights)  # a readable file, before its config
+        if not args.config:  # fly the model the weights were found for
+            args.config = args.weights / runs.CONFIG
+            if args.preset:  # allowed where it is the weights' own
+                trained = config.load(args.config).preset
+                if args.preset != trained:
+                    raise config.ConfigError(
+                        f"--weights {args.weights} was trained with preset {trained!r}, not"
+                        f" --preset {args.preset!r}: drop --preset, or give --preset {trained}")
+                args.preset = None

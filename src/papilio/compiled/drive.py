@@ -1,0 +1,405 @@
+"""The Python face of the ``papilio.drive`` plugin: the wing drive and network in C.
+
+``papilio.drive`` (``csrc/drive_plugin.c``) sets the butterfly's four servo
+commands at every step from the flapping curve and the feathering network, and
+keeps the flight's end and sums in ``plugin_state``, so that a model with it
+flaps and flies with its network in MuJoCo's viewer, in ``mujoco.rollout`` or
+in any C host, and a whole flight runs with no Python between its first and
+last step. This module writes the plugin's config from papilio's parameters
+(plugin_config, with_drive, standalone), reads its state (read_state), and
+flies batches on it (CompiledFlights).
+
+The Python path (papilio.flight.flights with papilio.control.controllers) stays the
+reference and the place for experiments; the plugin is the fast path, held to
+it by the tests: the flapping commands bit for bit, the network's outputs to
+rounding (1e-12 rad).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import TYPE_CHECKING
+
+import mujoco
+from mujoco import batch as mjbatch
+import numpy as np
+
+from papilio import _native
+from papilio.control import controllers
+from papilio.flight import course
+from papilio.flight.flights import Flights
+from papilio.flight.params import ALTITUDE, COMPLETE, FlightParams, NUMERICAL, TIME
+from papilio.flight.record import FlightRecord
+from papilio.physics import engine_timer, flapping, model
+from papilio.tasks import fitness
+
+if TYPE_CHECKING:
+    from papilio.config import schema as config
+
+PLUGIN_NAME = "papilio.drive"
+INSTANCE = "drive"
+START_KEY = "start"
+"""The keyframe of a flight's start in a standalone model."""
+
+# plugin_state offsets (csrc/drive_plugin.c, STATE_*)
+STATUS, STEPS, SCORE, POSITIVE_WORK, NET_WORK = 0, 1, 2, 3, 4
+COM0 = slice(5, 8)
+FINAL_COM = slice(8, 11)
+FINAL_PITCH = 11
+FEATHER = slice(12, 14)
+"""Feathering commands, left and right."""
+AMPLITUDE, OFFSET = slice(14, 18), slice(18, 22)
+"""Amplitude factors and offsets: left from, to; right from, to."""
+LAST_CONTROL, LAST_STEP, STARTED = 22, 23, 24
+NEXT_TARGET, CLOSEST = 25, 26
+"""A course's next point, and the closest approach to it, m."""
+WEIGHTS = 27
+"""Where the network's weights start in the instance's plugin_state (a course's
+pass times, then its points, follow them)."""
+STATUS_REASONS = {0: (TIME, ""), 1: (ALTITUDE, ""),
+                  2: (NUMERICAL, "non-finite state"),
+                  3: (NUMERICAL, "body speed above {speed} m/s"),
+                  4: (COMPLETE, "")}
+"""Termination reason and failure text of each status value (the Python path's)."""
+FITNESS_NAMES = ("none", *fitness.FITNESSES)
+_NO_LIMIT = 1e300
+"""stroke_rate's stand-in for one unlimited rate (the config holds finite numbers)."""
+
+
+class DriveError(ValueError):
+    """The drive cannot be configured as asked; the message names the field."""
+
+
+def _numbers(values) -> str:
+    return " ".join(repr(float(v)) for v in np.ravel(values))
+
+
+def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve,
+                  flight: FlightParams,
+                  controller: controllers.ControllerParams | None = None,
+                  weights: np.ndarray | None = None, fitness_name: str = "none",
+                  cruise: fitness.CruiseParams | None = None,
+                  course_: course.Course | None = None) -> dict[str, str]:
+    """The papilio.drive config of a butterfly flying curve with flight's
+    control period and limits, with controller's network and weights (None:
+    feathering held at 0), keeping the sums of fitness_name, on course_'s
+    waypoints (None: none)."""
+    if fitness_name not in FITNESS_NAMES:
+        raise DriveError(f"unknown fitness {fitness_name!r}; choose one of:"
+                         f" {', '.join(FITNESS_NAMES)}")
+    servo = butterfly.servo
+    config = {
+        "keyframes": _numbers(np.column_stack([curve.phase, curve.angle_rad])),
+        "frequency": repr(float(curve.frequency_hz)),
+        "servo": _numbers([servo.natural_frequency_rad_s, servo.damping_ratio]),
+        "body": model.BODY,
+        "flap": " ".join(model.FLAP_JOINTS),
+        "feather": " ".join(model.FEATHER_JOINTS),
+        "control_period": repr(float(flight.control_dt_s)),
+        "altitude_limit": repr(float(flight.altitude_limit_m)),
+        "divergence_speed": repr(float(flight.divergence_speed_m_s)),
+        "fitness": fitness_name,
+    }
+    rates = (flight.stroke_amplitude_rate_per_s, flight.stroke_offset_rate_rad_s)
+    if any(math.isfinite(rate) for rate in rates):
+        config["stroke_rate"] = _numbers([min(rate, _NO_LIMIT) for rate in rates])
+    if fitness_name in fitness.VARIANTS:
+        config["level_band"] = repr(fitness.Eq5().level_band_m)
+    if fitness_name == "cruise":
+        cruise = cruise or fitness.CruiseParams()
+        config["altitude_tolerance"] = repr(float(cruise.altitude_tolerance_m))
+        if cruise.course_tolerance_m > 0:
+            config["course_tolerance"] = repr(float(cruise.course_tolerance_m))
+    if course_ is not None:
+        config["targets"] = _numbers(course_.points)
+        config["target_radius"] = repr(float(course_.radius_m))
+    if controller is None:
+        return config
+    controller.validate()
+    config["network"] = controller.kind
+    if controller.kind == "mlp":
+        config["layers"] = " ".join(str(n) for n in controller.layer_sizes)
+        config["inputs"] = " ".join(controller.inputs)
+        config["scales"] = _numbers([controllers.INPUTS[name].scale
+                                     for name in controller.inputs])
+        config["outputs"] = " ".join(controller.outputs)
+        if controller.mirror:
+            config["mirror"] = "true"
+        config["offset_range"] = _numbers(controller.flap_offset_range_rad)
+        config["amplitude_range"] = _numbers(controller.flap_amplitude_range)
+    if weights is not None:
+        weights = np.asarray(weights, dtype=float)
+        if weights.ndim != 1 or len(weights) != controller.nweight:
+            raise DriveError(f"weights: the {controller.describe()} needs"
+                             f" {controller.nweight} numbers, got {weights.size}")
+        if not np.all(np.isfinite(weights)):
+            raise DriveError("weights must be finite")
+        config["weights"] = _numbers(weights)
+    return config
+
+
+EXTERNAL = ("feathering_left", "feathering_right", "flap_offset_left", "flap_offset_right",
+            "flap_amplitude_left", "flap_amplitude_right")
+"""The commands a host writes into plugin_state at WEIGHTS in the external mode,
+in order: rad, rad, rad, rad, factor, factor."""
+
+
+def external(config: dict[str, str], controller: controllers.ControllerParams
+             ) -> dict[str, str]:
+    """config (plugin_config's, without a network) in the external mode: the host
+    sets the EXTERNAL commands before each control period, clipped to the ranges
+    of controller's offset and amplitude (and the feathering joint's)."""
+    if "network" in config:
+        raise DriveError("the external mode replaces the network: give a config without one")
+    return {**config, "network": "external",
+            "offset_range": _numbers(controller.flap_offset_range_rad),
+            "amplitude_range": _numbers(controller.flap_amplitude_range)}
+
+
+def with_drive(butterfly: model.ButterflyModel, config: dict[str, str],
+               start: tuple[np.ndarray, np.ndarray] | None = None) -> model.ButterflyModel:
+    """The butterfly with a papilio.drive instance of config, recompiled; with
+    start, (qpos, qvel) of a flight's start as the keyframe 'start'."""
+    spec = butterfly.spec.copy()
+    spec.activate_plugin(PLUGIN_NAME)
+    spec.add_plugin(name=INSTANCE, plugin_name=PLUGIN_NAME, active=True).config = config
+    if start is not None:
+        spec.add_key(name=START_KEY, time=0.0, qpos=list(start[0]), qvel=list(start[1]))
+    try:
+        compiled = spec.compile()
+    except ValueError as error:
+        raise DriveError(f"papilio.drive refused its config: {error}") from None
+    return dataclasses.replace(butterfly, spec=spec, model=compiled)
+
+
+def standalone(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve,
+               run_config: "config.RunConfig", weights: np.ndarray | None = None
+               ) -> model.ButterflyModel:
+    """The butterfly of a run config that flies on its own in any MuJoCo host:
+    the drive with the config's network and weights (None: flapping only), the
+    run's fitness summed (optimize.fitness, with weights), and the flight's
+    start as keyframe 'start'."""
+    controller = run_config.controller if weights is not None else None
+    fitness_name = run_config.optimize.fitness if weights is not None else "none"
+    course_ = run_config.task.course if run_config.task.flies_course else None
+    config = plugin_config(butterfly, curve, run_config.flight, controller, weights,
+                           fitness_name, run_config.cruise, course_)
+    flights = Flights(butterfly, curve, run_config.flight, nthread=1)
+    return with_drive(butterfly, config, (flights.initial_qpos(), flights.initial_qvel()))
+
+
+def instance(model_: mujoco.MjModel) -> int:
+    """The index of the model's papilio.drive instance; raises if it has none."""
+    i = mujoco.mj_name2id(model_, mujoco.mjtObj.mjOBJ_PLUGIN, INSTANCE)
+    if i >= 0:
+        return i
+    raise DriveError("the model has no papilio.drive instance (build it with with_drive)")
+
+
+def state_slice(model_: mujoco.MjModel) -> slice:
+    """The drive's part of plugin_state."""
+    i = instance(model_)
+    start = int(model_.plugin_stateadr[i])
+    return slice(start, start + int(model_.plugin_statenum[i]))
+
+
+def curve_commands(model_: mujoco.MjModel, data: mujoco.MjData, time_s: np.ndarray
+                   ) -> np.ndarray:
+    """(k, 4) the plugin's flapping angle (rad), rate (rad/s), acceleration
+    (rad/s^2) and feed-forward servo command (rad) at times time_s, unmodulated."""
+    lib, index = _native.library(), instance(model_)
+    out = np.empty((len(time_s), 4))
+    for row, time in zip(out, np.asarray(time_s, dtype=float)):
+        if lib.papilio_drive_curve(model_._address, data._address, index, float(time),
+                                   row.ctypes.data) != 0:
+            raise DriveError("the model's drive instance has no data (make an MjData first)")
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class DriveState:
+    """A flight's end and sums as the plugin kept them, (n,) arrays."""
+
+    status: np.ndarray
+    steps: np.ndarray
+    score: np.ndarray
+    positive_work_j: np.ndarray
+    net_work_j: np.ndarray
+    final_com_m: np.ndarray
+    """(n, 3) centre of mass at the last counted step, relative to the start, m."""
+    final_pitch_rad: np.ndarray
+    course_reached_s: np.ndarray | None = None
+    """(n, K) when each point of the course was passed, s (NaN: not); None without one."""
+    course_closest_m: np.ndarray | None = None
+    """(n,) the closest approach to the next point, m; None without a course."""
+
+
+def read_state(state: np.ndarray, nweight: int = 0, ntarget: int = 0) -> DriveState:
+    """The DriveState of (n, nstate) rows of the drive's plugin_state, whose
+    network has nweight weights and whose course ntarget points."""
+    state = np.atleast_2d(state)
+    course_state = {}
+    if ntarget:
+        start = WEIGHTS + nweight
+        course_state = {"course_reached_s": state[:, start:start + ntarget].copy(),
+                        "course_closest_m": state[:, CLOSEST].copy()}
+    return DriveState(status=state[:, STATUS].astype(int), steps=state[:, STEPS].astype(np.int64),
+                      score=state[:, SCORE].copy(),
+                      positive_work_j=state[:, POSITIVE_WORK].copy(),
+                      net_work_j=state[:, NET_WORK].copy(),
+                      final_com_m=state[:, FINAL_COM].copy(),
+                      final_pitch_rad=state[:, FINAL_PITCH].copy(), **course_state)
+
+
+def reason(status: int, divergence_speed_m_s: float) -> tuple[str, str]:
+    """(terminated, failure) of a status value, as the Python path words them."""
+    terminated, failure = STATUS_REASONS[int(status)]
+    return terminated, failure.format(speed=divergence_speed_m_s)
+
+
+MAX_CHUNK_S = 0.1
+"""Physics time between looks at which flights have ended, s: a flight that
+ends runs on at most this long (the plugin holds its sums)."""
+
+
+def chunk_steps(flight: FlightParams) -> int:
+    """Steps per Batch call: MAX_CHUNK_S, at least one step."""
+    return max(1, int(math.floor(MAX_CHUNK_S / flight.dt_s + 1e-9)))
+
+
+class CompiledFlights:
+    """Batches of flights whose drive and network run in papilio.drive.
+
+    The fast path of Flights.run for flights whose end is all that
+    counts (an optimisation's): the record it returns holds no samples, only
+    each flight's final state, steps, score, termination and servo work. The
+    flights go a Batch.rollout call of MAX_CHUNK_S at a time (recording
+    nothing), with no Python in between; those that ended are left out of the
+    next call. A flight whose MuJoCo warning counters rise stops stepping there
+    (as rollout does), a numerical failure, as on the Python path.
+
+    Args:
+      flights: the Python path's Flights (model, curve, parameters and start).
+      controller: the network, or None to hold the feathering at 0.
+      fitness_name: whose per-step terms the plugin sums into record.score
+        ('none', or one of papilio.tasks.fitness.FITNESSES).
+      cruise: the cruise fitness's parameters (its altitude tolerance).
+      nthread: Batch threads including the caller's (0: one per CPU).
+    """
+
+    def __init__(self, flights: Flights,
+                 controller: controllers.ControllerParams | None = None,
+                 fitness_name: str = "none", cruise: fitness.CruiseParams | None = None,
+                 nthread: int = 0):
+        self.flights = flights
+        self.controller = controller
+        self.nthread = nthread
+        config = plugin_config(flights.butterfly, flights.curve, flights.params, controller,
+                               fitness_name=fitness_name, cruise=cruise, course_=flights.course)
+        self.butterfly = with_drive(flights.butterfly, config)
+        self._state = state_slice(self.butterfly.model)
+        self.nweight = controller.nweight if controller is not None else 0
+        self.ntarget = len(flights.course.targets_m) if flights.course is not None else 0
+        # the plugin's own count of weights
+        held = self._state.stop - self._state.start - WEIGHTS - 4 * self.ntarget
+        if held != self.nweight:
+            raise DriveError(f"the model's papilio.drive holds {held} weights; the network"
+                             f" needs {self.nweight}")
+
+    @engine_timer.untimed
+    def run(self, weights: np.ndarray | None = None, n: int | None = None,
+            progress=None, course_points: np.ndarray | None = None,
+            start_velocity_m_s: np.ndarray | None = None) -> FlightRecord:
+        """Fly one flight per row of weights (n flights without a network);
+        course_points: (n, K, 3) a course for each flight, m, instead of the
+        config's (it needs one, of K points); start_velocity_m_s: (n, 3) each
+        flight's initial velocity (Flights.run).
+
+        Returns:
+          a FlightRecord without samples: final_com_m, final_pitch_rad, steps,
+          score, terminated, failure, and the servos' work.
+        """
+        p, model_ = self.flights.params, self.butterfly.model
+        if self.nweight:
+            weights = controllers.weight_rows(weights, self.nweight,
+                                               f"the {self.controller.describe()}")
+            n = len(weights)
+        elif n is None:
+            raise DriveError("give n, the number of flights, for a drive without a network")
+        sim = mjbatch.Batch(model_, nsim=n, nthread=self.nthread)
+        sim.reset()
+        sim.bind("qpos")[:] = self.flights.initial_qpos()
+        sim.bind("qvel")[:] = self.flights.start_qvel(n, start_velocity_m_s)
+        plugin_state = sim.bind("plugin_state")
+        if self.nweight:
+            start = self._state.start + WEIGHTS
+            plugin_state[:, start:start + self.nweight] = weights
+        points_at = self._state.start + WEIGHTS + self.nweight + self.ntarget
+        if course_points is not None:
+            course_points = np.asarray(course_points, dtype=float)
+            if course_points.shape != (n, self.ntarget, 3):
+                raise DriveError(f"course_points must be ({n}, {self.ntarget}, 3), the"
+                                 f" flights' courses, got {course_points.shape}")
+            plugin_state[:, points_at:points_at + 3 * self.ntarget] = course_points.reshape(n, -1)
+        points = (plugin_state[:, points_at:points_at + 3 * self.ntarget]
+                  .reshape(n, self.ntarget, 3).copy() if self.ntarget else None)
+        sim.forward()
+        warnings = sim.warning[:, :, 1]
+        terminated, failure = [TIME] * n, [""] * n
+        active, step, nstep, chunk = np.arange(n), 0, p.nstep, chunk_steps(p)
+        # each flight's warnings so far, and their total: a chunk in which the total
+        # stays is a chunk without warnings (most are), and costs no per-flight count
+        seen = warnings.sum(axis=1)
+        seen_total = int(seen.sum())
+        while step < nstep and len(active):
+            k = min(chunk, nstep - step)
+            failed = {}
+            try:
+                sim.rollout(k, record=(), ids=active)
+            except mjbatch.SimulationError as error:
+                failed = {int(i): sim.error(int(i)) for i in error.ids}
+            step += k
+            status = plugin_state[active, self._state.start + STATUS]
+            ended = status != 0
+            total = int(warnings.sum())
+            if total != seen_total:  # a warning ends its flight
+                counts = warnings.sum(axis=1)
+                warned = counts[active] > seen[active]
+                seen, seen_total = counts, total
+                ended |= warned
+                for i in np.flatnonzero(warned & (status == 0)):
+                    terminated[active[i]] = NUMERICAL
+                    failure[active[i]] = "MuJoCo warning"
+            for flight, message in failed.items():
+                ended[np.flatnonzero(active == flight)] = True
+                terminated[flight] = NUMERICAL
+                failure[flight] = f"MuJoCo error: {message}"
+            if ended.any():
+                active = active[~ended]
+            if progress:
+                progress(step, nstep)
+        end = read_state(plugin_state[:, self._state], self.nweight, self.ntarget)
+        for flight in range(n):
+            if end.status[flight]:
+                terminated[flight], failure[flight] = reason(end.status[flight],
+                                                             p.divergence_speed_m_s)
+        record = _record(end, terminated, failure, p.dt_s, model_.nq)
+        return dataclasses.replace(record, course_points_m=points)
+
+
+def _record(end: DriveState, terminated: list[str], failure: list[str], dt_s: float,
+            nq: int) -> FlightRecord:
+    """A FlightRecord without samples from the plugin's end state."""
+    n = len(end.steps)
+    empty, sided = np.empty((n, 0)), np.empty((n, 0, 2))
+    return FlightRecord(
+        time_s=np.empty(0), qpos=np.empty((n, 0, nq)), com_m=np.empty((n, 0, 3)),
+        velocity_m_s=np.empty((n, 0, 3)), pitch_rad=empty, flap_rad=np.empty((n, 0, 2)),
+        feather_rad=np.empty((n, 0, 2)), flap_target_rad=np.empty(0),
+        feather_target_rad=sided, aero_force_n=np.empty((n, 0, 3)),
+        final_com_m=end.final_com_m, final_pitch_rad=end.final_pitch_rad,
+        steps=end.steps, score=end.score, terminated=terminated, failure=failure,
+        dt_s=dt_s, flap_amplitude=sided, flap_offset_rad=sided,
+        positive_work_j=end.positive_work_j, net_work_j=end.net_work_j,
+        course_reached_s=end.course_reached_s, course_closest_m=end.course_closest_m)

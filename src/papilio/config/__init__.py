@@ -1,0 +1,1 @@
+"""Run configuration: the TOML schema, presets, the fast mode, and the config -> model factory."""

@@ -1,0 +1,482 @@
+"""Controllers: observations in, feathering (and flapping modulation) per flight out.
+
+A controller sees a batch of flights at once and returns the feathering angle
+(rad, positive lifts the leading edge) of each flight's wings, one for both
+((n,)) or one per side ((n, 2): left, right), or a Command that also
+modulates each flight's flapping curve (offset and amplitude, shared or per
+side). It is called once per control step. Two networks: Ooe et al.'s 4-4-1
+(``paper``, shared feathering only) and a configurable multilayer perceptron
+(``mlp``), whose outputs may set each side on its own, so that the butterfly
+can roll, yaw and turn.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Observation:
+    """What a controller sees of n flights at one control step."""
+
+    time_s: float
+    """Simulation time, s."""
+    flight: np.ndarray
+    """(n,) which flights of the batch these are (flights that ended are left out)."""
+    pitch_rad: np.ndarray
+    """(n,) body pitch, nose up positive, rad."""
+    altitude_m: np.ndarray
+    """(n,) body centre-of-mass height relative to the start, m."""
+    flap_rad: np.ndarray
+    """(n,) flapping angle of the left wing, rad (the right one mirrors it)."""
+    flap_state: np.ndarray
+    """(n,) +1 while the wings go up, -1 while they go down."""
+    flap_right_rad: np.ndarray | None = None
+    """(n,) flapping angle of the right wing, rad, as flap_rad (equal to it while
+    both wings beat alike); what a mirrored network's right-wing pass sees as flap."""
+    forward_velocity_m_s: np.ndarray | None = None
+    """(n,) body centre-of-mass velocity along x (forward), m/s; None unless the
+    controller observes velocities."""
+    vertical_velocity_m_s: np.ndarray | None = None
+    """(n,) body centre-of-mass velocity along z (up), m/s; as forward_velocity_m_s."""
+    pitch_rate_rad_s: np.ndarray | None = None
+    """(n,) body angular velocity about its own y axis, nose up positive, rad/s
+    (the pitch rate when the body does not roll); as forward_velocity_m_s."""
+    roll_rad: np.ndarray | None = None
+    """(n,) body roll (bank) about its x axis, right wing down positive, rad:
+    atan2 of the heights of the body's left (y) and up (z) axes."""
+    roll_rate_rad_s: np.ndarray | None = None
+    """(n,) body angular velocity about its own x axis, right wing down positive,
+    rad/s; as forward_velocity_m_s."""
+    yaw_rate_rad_s: np.ndarray | None = None
+    """(n,) body angular velocity about its own z axis, nose to the left
+    positive, rad/s; as forward_velocity_m_s."""
+    target_forward: np.ndarray | None = None
+    """(n,) the unit vector from the body's centre of mass to the course's next
+    point, along the body's x axis (forward); None without a course."""
+    target_left: np.ndarray | None = None
+    """(n,) the same along the body's y axis (left)."""
+    target_up: np.ndarray | None = None
+    """(n,) the same along the body's z axis (up)."""
+    target_distance_m: np.ndarray | None = None
+    """(n,) the distance to the next point, m; None without a course."""
+
+
+def input_signal(observation: Observation, inputs: list["Input"]) -> np.ndarray:
+    """(n, len(inputs)) the inputs of a network: each observed field over its scale."""
+    return np.stack([getattr(observation, item.field) / item.scale for item in inputs],
+                    axis=-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class Command:
+    """A controller's output for n flights that also modulates the flapping.
+
+    Each flight's flapping target becomes q_c + a (q(t) - q_c) + d, where q(t)
+    is the flapping curve, q_c the centre of its stroke (the midpoint of its
+    range), a the amplitude factor and d the offset; the simulation keeps the
+    modulated stroke inside the flapping joint's range.
+    """
+
+    feathering_rad: np.ndarray
+    """(n,) feathering angle of both wings, or (n, 2) of the left and right one,
+    rad; clipped to the joint's range by the caller."""
+    flap_amplitude: np.ndarray
+    """(n,) or (n, 2) stroke amplitude as a factor of the curve's (1: unchanged)."""
+    flap_offset_rad: np.ndarray
+    """(n,) or (n, 2) offset added to the flapping angle, rad (0: unchanged)."""
+
+
+class Controller(Protocol):
+    """Sets the feathering of n flights from their observations.
+
+    Controllers may also set ``observes_velocity = True`` to be given the
+    observation's velocities (computing them costs time, so a controller
+    without the attribute is not given them).
+    """
+
+    closed_loop: bool
+    """False if the output never depends on the observations, so the
+    simulation may call it once and hold its output."""
+
+    def __call__(self, observation: Observation) -> np.ndarray | Command:
+        """(n,) feathering angle of both wings or (n, 2) per side, rad, clipped to
+        the joint's range by the caller; or a Command (a closed-loop controller's
+        only) that modulates the flapping too."""
+        ...
+
+
+class ZeroFeathering:
+    """Feathering held at 0: Ooe et al.'s flapping-only experiment."""
+
+    closed_loop = False
+
+    def __call__(self, observation: Observation) -> np.ndarray:
+        return np.zeros_like(observation.pitch_rad)
+
+
+class ControllerError(ValueError):
+    """A controller parameter or weight vector is invalid; the message names it."""
+
+
+def weight_rows(weights: np.ndarray, nweight: int, network: str) -> np.ndarray:
+    """weights as (n, nweight) rows, one per flight; raises ControllerError naming
+    the network if they do not fit it or are not finite."""
+    weights = np.asarray(weights, dtype=float)
+    if weights.ndim == 1:
+        weights = weights[None, :]
+    if weights.ndim != 2 or weights.shape[1] != nweight:
+        raise ControllerError(f"{network} network needs weight vectors of length {nweight},"
+                              f" got shape {weights.shape}")
+    if not np.all(np.isfinite(weights)):
+        raise ControllerError("network weights must be finite")
+    return weights
+
+
+class NeuralFeathering:
+    """Ooe et al.'s 4-4-1 feed-forward network, one weight vector per flight.
+
+    Inputs, each scaled to about [-1, 1]: body pitch / (pi/2), altitude
+    relative to the start / 0.5 m, flapping angle / (pi/2), flapping state
+    (+1 up, -1 down). A hidden layer of four tanh units with biases, one output
+    unit with a bias, squashed by (1 + tanh) / 2 onto the feathering range.
+
+    Weight vector layout (NWEIGHT = 25 numbers, stable: it is what is saved):
+      [0:16]  hidden weights, row-major (hidden unit i, input j) at 4 i + j
+      [16:20] hidden biases
+      [20:24] output weights
+      [24]    output bias
+    The activation, input scaling and biases are papilio's choices: the paper
+    does not give them.
+
+    Args:
+      weights: (n, 25) one row per flight of the batch, or (25,) for all.
+      feather_range_rad: (low, high) of the output, rad.
+    """
+
+    closed_loop = True
+    NINPUT, NHIDDEN = 4, 4
+    NWEIGHT = NINPUT * NHIDDEN + NHIDDEN + NHIDDEN + 1
+    PITCH_SCALE_RAD = math.pi / 2
+    ALTITUDE_SCALE_M = 0.5
+    FLAP_SCALE_RAD = math.pi / 2
+
+    def __init__(self, weights: np.ndarray, feather_range_rad: tuple[float, float]):
+        weights = weight_rows(weights, self.NWEIGHT, "a 4-4-1")
+        self.weights = weights
+        self.low, self.high = feather_range_rad
+        n = len(weights)
+        self._hidden = weights[:, :16].reshape(n, self.NHIDDEN, self.NINPUT)
+        self._hidden_bias = weights[:, 16:20]
+        self._output = weights[:, 20:24]
+        self._output_bias = weights[:, 24]
+
+    def __call__(self, observation: Observation) -> np.ndarray:
+        rows = observation.flight if len(self.weights) > 1 else np.zeros(
+            len(observation.flight), dtype=int)
+        inputs = np.stack([observation.pitch_rad / self.PITCH_SCALE_RAD,
+                           observation.altitude_m / self.ALTITUDE_SCALE_M,
+                           observation.flap_rad / self.FLAP_SCALE_RAD,
+                           observation.flap_state], axis=-1)
+        hidden = np.tanh(np.einsum("nij,nj->ni", self._hidden[rows], inputs)
+                         + self._hidden_bias[rows])
+        out = np.einsum("ni,ni->n", self._output[rows], hidden) + self._output_bias[rows]
+        return self.low + (self.high - self.low) * 0.5 * (1.0 + np.tanh(out))
+
+
+@dataclasses.dataclass(frozen=True)
+class Input:
+    """One input of the mlp: an observation divided by its scale, to about [-1, 1]."""
+
+    field: str
+    """The Observation field."""
+    scale: float
+    """Its scale, in the field's unit. Assumption (papilio's, like the paper network's)."""
+    velocity: bool = False
+    """True for the velocities, which the simulation computes only when asked."""
+    course: bool = False
+    """True for the next waypoint's direction and distance, which need a course."""
+    lateral: bool = False
+    """True where the input changes sign in the left-right mirror image of the
+    flight (roll, its rate, the yaw rate, the target's left component)."""
+    mirrored_field: str | None = None
+    """The Observation field that the mirror image reads instead (the right
+    wing's flap angle for the left one's); None: the same field."""
+
+
+INPUTS: dict[str, Input] = {
+    "pitch": Input("pitch_rad", math.pi / 2),
+    "altitude": Input("altitude_m", 0.1),  # twice the cruise fitness's tolerance
+    "flap": Input("flap_rad", math.pi / 2, mirrored_field="flap_right_rad"),
+    "flap_state": Input("flap_state", 1.0),
+    "forward_velocity": Input("forward_velocity_m_s", 2.0, velocity=True),
+    "vertical_velocity": Input("vertical_velocity_m_s", 1.0, velocity=True),
+    "pitch_rate": Input("pitch_rate_rad_s", 30.0, velocity=True),  # the wingbeat's swing
+    "roll": Input("roll_rad", math.pi / 2, lateral=True),
+    # the roll rate scaled as the pitch rate; the yaw rate's scale: a turn of 90 deg in 0.16 s
+    "roll_rate": Input("roll_rate_rad_s", 30.0, velocity=True, lateral=True),
+    "yaw_rate": Input("yaw_rate_rad_s", 10.0, velocity=True, lateral=True),
+    "target_forward": Input("target_forward", 1.0, course=True),
+    "target_left": Input("target_left", 1.0, course=True, lateral=True),
+    "target_up": Input("target_up", 1.0, course=True),
+    "target_distance": Input("target_distance_m", 1.0, course=True),  # a course's legs
+}
+"""The mlp's inputs by name (config ``controller.inputs``)."""
+DEFAULT_INPUTS = ("pitch", "altitude", "flap", "flap_state", "forward_velocity",
+                  "vertical_velocity", "pitch_rate")
+"""The mlp's inputs unless configured (those of the longitudinal cruise)."""
+SIDES = ("left", "right")
+"""The wings' sides, in the order of per-side arrays."""
+SHARED_OUTPUTS = ("feathering", "flap_offset", "flap_amplitude")
+"""The outputs that set both wings alike."""
+OUTPUTS = SHARED_OUTPUTS + tuple(f"{name}_{side}" for name in SHARED_OUTPUTS for side in SIDES)
+"""The mlp's outputs (config ``controller.outputs``): each shared one, or its two
+per-side ones (``feathering_left``, ``feathering_right``, ...), not both; one
+left out keeps its unmodulated value (feathering 0, offset 0, amplitude 1)."""
+_DEG = math.pi / 180
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerParams:
+    """Which network sets the feathering (and, for the mlp, the flapping), and its shape."""
+
+    kind: str = "paper"
+    """'paper': Ooe et al.'s 4-4-1 (NeuralFeathering), feathering only, which
+    takes the fields below at their defaults; 'mlp': MLPController, shaped by them."""
+    hidden: tuple[int, ...] = (8, 8)
+    """Units of each tanh hidden layer, from the inputs on. Assumption."""
+    inputs: tuple[str, ...] = DEFAULT_INPUTS
+    """Inputs, in order, from INPUTS."""
+    outputs: tuple[str, ...] = SHARED_OUTPUTS
+    """Outputs, in order, from OUTPUTS."""
+    mirror: bool = False
+    """True: a left-right symmetric controller. The outputs (shared names only)
+    set the left wing; the right wing's come from the same network on the
+    flight's mirror image: its lateral inputs (Input.lateral) negated, the
+    right wing's flap angle for flap (Input.mirrored_field). Turning
+    left and turning right are then one skill, and a symmetric state gets a
+    symmetric stroke. Assumption (papilio's): the butterfly is symmetric."""
+    flap_offset_range_rad: tuple[float, float] = (-20 * _DEG, 20 * _DEG)
+    """Range of the flapping offset, rad (config in deg). Assumption: about the
+    offset that the joint's range leaves to an amplitude of 0.75 of the default curve."""
+    flap_amplitude_range: tuple[float, float] = (0.7, 1.1)
+    """Range of the flapping amplitude factor. Assumption: strokes from 0.7 to 1.1 times the
+    curve's (the joint's range clips the top where the curve fills it, as the default does)."""
+
+    def validate(self) -> None:
+        if self.kind not in KINDS:
+            raise ControllerError(f"controller.kind must be one of {', '.join(KINDS)},"
+                                  f" got {self.kind!r}")
+        if self.kind == "paper":
+            default = ControllerParams()
+            for field, key in (("hidden", "hidden"), ("inputs", "inputs"),
+                               ("outputs", "outputs"), ("mirror", "mirror"),
+                               ("flap_offset_range_rad", "flap_offset_range_deg"),
+                               ("flap_amplitude_range", "flap_amplitude_range")):
+                if getattr(self, field) != getattr(default, field):
+                    raise ControllerError(
+                        f"controller.{key} applies to controller.kind = 'mlp'; the paper's"
+                        " network is 4-4-1 with fixed inputs: remove the key or choose the mlp")
+            return
+        if not (isinstance(self.hidden, tuple) and self.hidden and all(
+                isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= 1024
+                for h in self.hidden)):
+            shown = list(self.hidden) if isinstance(self.hidden, (list, tuple)) else self.hidden
+            raise ControllerError("controller.hidden must be a non-empty list of layer sizes"
+                                  f" (integers from 1 to 1024), got {shown!r}")
+        for key, names, allowed in (("inputs", self.inputs, tuple(INPUTS)),
+                                    ("outputs", self.outputs, OUTPUTS)):
+            if not names:
+                raise ControllerError(f"controller.{key} must name at least one of:"
+                                      f" {', '.join(allowed)}")
+            for name in names:
+                if name not in allowed:
+                    raise ControllerError(f"controller.{key}: unknown {key[:-1]} {name!r};"
+                                          f" choose from: {', '.join(allowed)}")
+                if names.count(name) > 1:
+                    raise ControllerError(f"controller.{key} names {name!r} twice")
+        for name in SHARED_OUTPUTS:
+            sided = [f"{name}_{side}" for side in SIDES if f"{name}_{side}" in self.outputs]
+            if name in self.outputs and sided:
+                raise ControllerError(f"controller.outputs names {name!r} for both wings and"
+                                      f" {sided[0]!r} for one: choose one of the two")
+        sided = [name for name in self.outputs if name not in SHARED_OUTPUTS]
+        if self.mirror and sided:
+            raise ControllerError(
+                "controller.mirror = true takes outputs for both wings"
+                f" ({', '.join(SHARED_OUTPUTS)}), each then set per wing; got {sided[0]!r}")
+        low, high = self.flap_offset_range_rad
+        if not (-90 * _DEG < low < 0 < high < 90 * _DEG):
+            raise ControllerError(
+                "controller.flap_offset_range_deg must be [low, high] with -90 < low < 0 <"
+                f" high < 90 deg, got [{math.degrees(low):g}, {math.degrees(high):g}]")
+        low, high = self.flap_amplitude_range
+        if not (0 < low < 1 < high and math.isfinite(high)):
+            raise ControllerError("controller.flap_amplitude_range must be [low, high] with"
+                                  f" 0 < low < 1 < high, got [{low:g}, {high:g}]")
+
+    @property
+    def per_side(self) -> bool:
+        """Whether some output sets one wing only."""
+        return self.kind == "mlp" and (self.mirror or any(name not in SHARED_OUTPUTS
+                                                          for name in self.outputs))
+
+    @property
+    def output_kinds(self) -> frozenset[str]:
+        """The shared outputs it sets, for both wings or per side ('flap_offset' for
+        'flap_offset_right'); the paper's network sets the feathering."""
+        if self.kind != "mlp":
+            return frozenset({"feathering"})
+        return frozenset(_kind(name)[0] for name in self.outputs)
+
+    @property
+    def modulates_flapping(self) -> bool:
+        """Whether some output sets the flapping's offset or amplitude."""
+        return self.kind == "mlp" and any(not name.startswith("feathering")
+                                          for name in self.outputs)
+
+    @property
+    def layer_sizes(self) -> tuple[int, ...]:
+        """Units of every layer, inputs to outputs (the paper's: 4, 4, 1)."""
+        if self.kind == "paper":
+            return (NeuralFeathering.NINPUT, NeuralFeathering.NHIDDEN, 1)
+        return (len(self.inputs), *self.hidden, len(self.outputs))
+
+    @property
+    def nweight(self) -> int:
+        """Length of the weight vector: every layer's weights and biases."""
+        sizes = self.layer_sizes
+        return sum(n_in * n_out + n_out for n_in, n_out in zip(sizes[:-1], sizes[1:]))
+
+    def describe(self) -> str:
+        """A line naming the network, e.g. 'mlp 7-8-8-3 (inputs ..., outputs ...)'."""
+        shape = "-".join(str(n) for n in self.layer_sizes)
+        if self.kind == "paper":
+            return f"paper {shape} (feathering)"
+        mirrored = ", mirrored per wing" if self.mirror else ""
+        return (f"mlp {shape} (inputs {', '.join(self.inputs)};"
+                f" outputs {', '.join(self.outputs)}{mirrored})")
+
+
+class MLPController:
+    """A multilayer perceptron, one weight vector per flight: feathering and flapping.
+
+    The inputs (ControllerParams.inputs, each divided by its INPUTS scale) pass
+    through tanh hidden layers with biases to a linear output layer with
+    biases; each output o is mapped by a shifted tanh onto its range,
+
+        v = v0 + h (tanh(o + s) - tanh s),  h = (hi - lo) / 2,
+        tanh s = (2 v0 - lo - hi) / (hi - lo),
+
+    which sweeps [lo, hi], is smooth, and is v0 exactly at o = 0, so a network
+    whose last layer is zero flies the unmodulated curve with feathering 0.
+    Ranges (lo, v0, hi): feathering the joint's range, v0 = 0 rad; flap_offset
+    ControllerParams.flap_offset_range_rad, v0 = 0 rad; flap_amplitude
+    ControllerParams.flap_amplitude_range, v0 = 1.
+
+    Weight vector layout (ControllerParams.nweight numbers): layer by layer from
+    the inputs, each layer's weight matrix row-major (unit i, input j at
+    offset + n_in i + j) followed by its biases. Ooe et al.'s 4-4-1 network
+    stores its 25 weights in the same order.
+
+    Args:
+      params: the network's kind 'mlp', its layers, inputs and outputs (validated here).
+      weights: (n, nweight) one row per flight of the batch, or (nweight,) for all.
+      feather_range_rad: (low, high) of the feathering joint, rad.
+    """
+
+    closed_loop = True
+
+    def __init__(self, params: ControllerParams, weights: np.ndarray,
+                 feather_range_rad: tuple[float, float]):
+        params.validate()
+        weights = weight_rows(weights, params.nweight, f"the {params.describe()}")
+        self.params, self.weights = params, weights
+        self.observes_velocity = any(INPUTS[name].velocity for name in params.inputs)
+        self._inputs = [INPUTS[name] for name in params.inputs]
+        self._layers = []
+        n, start = len(weights), 0
+        for n_in, n_out in zip(params.layer_sizes[:-1], params.layer_sizes[1:]):
+            matrix = weights[:, start:start + n_in * n_out].reshape(n, n_out, n_in)
+            start += n_in * n_out
+            self._layers.append((matrix, weights[:, start:start + n_out]))
+            start += n_out
+        ranges = {"feathering": (feather_range_rad[0], 0.0, feather_range_rad[1]),
+                  "flap_offset": (params.flap_offset_range_rad[0], 0.0,
+                                  params.flap_offset_range_rad[1]),
+                  "flap_amplitude": (params.flap_amplitude_range[0], 1.0,
+                                     params.flap_amplitude_range[1])}
+        self._kinds = [_kind(name) for name in params.outputs]
+        self._low, self._nominal, self._high = (np.array(column) for column in zip(
+            *(ranges[kind] for kind, _ in self._kinds)))
+        low, high = self._low, self._high
+        self._half = (high - low) / 2
+        self._shift = np.arctanh((2 * self._nominal - low - high) / (high - low))
+        self._tanh_shift = np.tanh(self._shift)
+
+    def __call__(self, observation: Observation) -> np.ndarray | Command:
+        """Feathering, (n,) or per side (n, 2), rad; with flapping outputs a Command."""
+        rows = observation.flight if len(self.weights) > 1 else np.zeros(
+            len(observation.flight), dtype=int)
+        signal = input_signal(observation, self._inputs)
+        if self.params.mirror:  # the left wing's pass, then the right's on the mirror image
+            mirrored = np.stack([(-1.0 if item.lateral else 1.0)
+                                 * getattr(observation, item.mirrored_field or item.field)
+                                 / item.scale for item in self._inputs], axis=-1)
+            signal = np.concatenate([signal, mirrored])
+            rows = np.concatenate([rows, rows])
+        for matrix, bias in self._layers[:-1]:
+            signal = np.tanh(np.einsum("nij,nj->ni", matrix[rows], signal) + bias[rows])
+        matrix, bias = self._layers[-1]
+        out = np.einsum("nij,nj->ni", matrix[rows], signal) + bias[rows]
+        values = np.clip(self._nominal + self._half * (np.tanh(out + self._shift)
+                                                       - self._tanh_shift),
+                         self._low, self._high)  # against rounding at saturation
+        n = len(observation.flight)
+        per_side = self.params.per_side
+        value = {"feathering": 0.0, "flap_offset": 0.0, "flap_amplitude": 1.0}
+        value = {kind: np.full((n, 2) if per_side else n, nominal)
+                 for kind, nominal in value.items()}
+        for (kind, side), column in zip(self._kinds, values.T):
+            if self.params.mirror:
+                value[kind][:] = column.reshape(2, n).T
+            elif side is None and per_side:
+                value[kind][:] = column[:, None]
+            elif side is None:
+                value[kind] = column
+            else:
+                value[kind][:, side] = column
+        if not self.params.modulates_flapping:
+            return value["feathering"]
+        return Command(feathering_rad=value["feathering"],
+                       flap_amplitude=value["flap_amplitude"],
+                       flap_offset_rad=value["flap_offset"])
+
+
+def _kind(output: str) -> tuple[str, int | None]:
+    """(shared output, side index or None) of an output name: ('feathering', 0)
+    for 'feathering_left', ('flap_offset', None) for 'flap_offset'."""
+    for index, side in enumerate(SIDES):
+        if output.endswith("_" + side):
+            return output[:-len(side) - 1], index
+    return output, None
+
+
+_NETWORKS = {
+    "paper": lambda params, weights, feather_range_rad: NeuralFeathering(weights,
+                                                                         feather_range_rad),
+    "mlp": MLPController,
+}
+KINDS = tuple(_NETWORKS)
+"""The controllers by name (config ``controller.kind``)."""
+
+
+def make(params: ControllerParams, weights: np.ndarray,
+         feather_range_rad: tuple[float, float]) -> Controller:
+    """The network params names, with weights (n, nweight) or (nweight,)."""
+    params.validate()
+    return _NETWORKS[params.kind](params, weights, feather_range_rad)

@@ -1,0 +1,201 @@
+"""A course of waypoints: 3-D points to pass in order, each within a radius.
+
+The points are relative to the butterfly's centre of mass at the start, in
+the world frame (x forward, y left, z up), m. A flight passes a point when its
+body's centre of mass comes within ``radius_m`` of it, and only once it has
+passed the points before it. ``Progress`` keeps, per flight, the next point,
+the time each point was passed and the closest approach to the next one; the
+Python path (papilio.flight.flights) and papilio.drive walk a flight's steps
+through it alike.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import pathlib
+
+import numpy as np
+
+MAX_TARGETS = 256
+"""The most points a course may hold."""
+
+
+class CourseError(ValueError):
+    """A course or its file is invalid; the message names what and where."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Course:
+    """Waypoints to pass in order."""
+
+    targets_m: tuple[tuple[float, float, float], ...] = ()
+    """The points, relative to the start's centre of mass, world frame, m."""
+    radius_m: float = 0.1
+    """How close the centre of mass must come to a point to pass it, m."""
+
+    def validate(self, key: str = "task") -> None:
+        if not (1 <= len(self.targets_m) <= MAX_TARGETS):
+            raise CourseError(f"{key}.targets_m must hold 1 to {MAX_TARGETS} points [x, y, z]"
+                              f" (m), got {len(self.targets_m)}")
+        for i, point in enumerate(self.targets_m):
+            if len(point) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                          and math.isfinite(v) for v in point):
+                raise CourseError(f"{key}.targets_m[{i}] must be 3 finite numbers [x, y, z]"
+                                  f" (m), got {list(point)!r}")
+        if not (isinstance(self.radius_m, (int, float)) and math.isfinite(self.radius_m)
+                and self.radius_m > 0):
+            raise CourseError(f"{key}.radius_m must be a number > 0 (m), got {self.radius_m!r}")
+
+    @property
+    def points(self) -> np.ndarray:
+        """(K, 3) the targets, m."""
+        return np.array(self.targets_m, dtype=float).reshape(-1, 3)
+
+    def legs_m(self) -> np.ndarray:
+        """(K,) the length of each leg: from the start (the origin) or the point
+        before to each point, m."""
+        return legs(self.points)
+
+
+def legs(points: np.ndarray) -> np.ndarray:
+    """(..., K) the leg lengths of courses (..., K, 3): from the start (the origin)
+    or the point before to each point, m."""
+    points = np.asarray(points, dtype=float)
+    start = np.zeros((*points.shape[:-2], 1, 3))
+    return np.linalg.norm(np.diff(np.concatenate([start, points], axis=-2), axis=-2), axis=-1)
+
+
+def load(path: str | pathlib.Path) -> tuple[tuple[float, float, float], ...]:
+    """The points of a targets file: CSV rows x, y, z in m (a header row of
+    names and '#' comments are skipped). Raises CourseError naming the file and
+    line of the first problem."""
+    path = pathlib.Path(path)
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise CourseError(f"cannot read the targets file {path}: {error.strerror}") from None
+    points = []
+    for number, row in enumerate(csv.reader(text.splitlines()), start=1):
+        cells = [cell.strip() for cell in row]
+        if not cells or not any(cells) or cells[0].startswith("#"):
+            continue
+        if number == 1 and cells == ["x", "y", "z"]:
+            continue
+        if len(cells) != 3:
+            raise CourseError(f"{path}:{number}: a point needs 3 numbers x, y, z (m), got"
+                              f" {len(cells)}: {','.join(row)!r}")
+        try:
+            point = tuple(float(cell) for cell in cells)
+        except ValueError:
+            raise CourseError(f"{path}:{number}: x, y, z must be numbers (m), got"
+                              f" {','.join(row)!r}") from None
+        if not all(math.isfinite(v) for v in point):
+            raise CourseError(f"{path}:{number}: the point {','.join(row)!r} is not finite")
+        points.append(point)
+    if not points:
+        raise CourseError(f"{path} holds no points: give one x, y, z row (m) per waypoint")
+    if len(points) > MAX_TARGETS:
+        raise CourseError(f"{path} holds {len(points)} points; a course takes at most"
+                          f" {MAX_TARGETS}")
+    return tuple(points)
+
+
+LEG_M = (0.4, 0.6)
+"""Range of a random course's leg lengths, m. Assumption: a few body lengths more
+than the 0.1 m radius, so a leg takes a few wingbeats."""
+TURN_DEG = 90.0
+"""A random course turns by up to this much, left or right, at each point, deg:
+the 90 deg turn of a course target."""
+CLIMB_M = 0.05
+"""A random course's points rise or fall by up to this much from one to the next, m."""
+
+
+def draw(rng: np.random.Generator, points: int = 4) -> np.ndarray:
+    """(points, 3) a random course from the start, m: legs of LEG_M, each turning
+    by up to TURN_DEG from the one before (the first straight ahead, x), rising
+    or falling by up to CLIMB_M."""
+    heading, position, out = 0.0, np.zeros(3), []
+    for i in range(points):
+        if i:
+            heading += math.radians(rng.uniform(-TURN_DEG, TURN_DEG))
+        leg = rng.uniform(*LEG_M)
+        position = position + [leg * math.cos(heading), leg * math.sin(heading),
+                               rng.uniform(-CLIMB_M, CLIMB_M)]
+        out.append(position)
+    return np.array(out)
+
+
+def draws(seed: int, count: int, points: int = 4) -> np.ndarray:
+    """(count, points, 3) count random courses drawn from seed, m."""
+    rng = np.random.default_rng(seed)
+    return np.stack([draw(rng, points) for _ in range(count)])
+
+
+class Progress:
+    """Where n flights are on a course: the next point, when each was passed,
+    and the closest approach to the next one.
+
+    points: (n, K, 3) a course of K points for each flight (m), instead of
+    course's own (its radius serves all).
+    """
+
+    def __init__(self, n: int, course: Course, points: np.ndarray | None = None):
+        self.course = course
+        self.points = (np.broadcast_to(course.points, (n, *course.points.shape))
+                       if points is None else np.asarray(points, dtype=float))
+        self.next = np.zeros(n, dtype=np.int64)
+        self.reached_s = np.full((n, self.points.shape[1]), np.nan)
+        self.closest_m = np.full(n, np.inf)
+
+    def target(self, flights: np.ndarray) -> np.ndarray:
+        """(m, 3) each flight's next point (the last one once all are passed), m."""
+        return self.points[flights, np.minimum(self.next[flights], self.points.shape[1] - 1)]
+
+    def walk(self, flights: np.ndarray, com_m: np.ndarray, first_step: int, dt_s: float,
+             limit: np.ndarray | None = None, commit: bool = True) -> np.ndarray:
+        """Take the flights' centre of mass after each of k steps, (m, k, 3)
+        relative to the start, the first of them ending at step first_step + 1;
+        steps at or after limit (m,) (default k) do not count.
+
+        Returns:
+          (m,) for each flight, 1 + the step index within the chunk at which it
+          passed its last point, or k + 1 if it did not (then or before).
+          With commit False the progress is not kept (a look ahead).
+        """
+        m, k = com_m.shape[:2]
+        count = self.points.shape[1]
+        limit = np.full(m, k) if limit is None else np.asarray(limit)
+        nxt = self.next[flights].copy()
+        closest = self.closest_m[flights].copy()
+        reached = self.reached_s[flights].copy()
+        start = np.zeros(m, dtype=np.int64)
+        done_at = np.where(nxt >= count, 0, k + 1)
+        steps = np.arange(k)[None, :]
+        while True:
+            live = nxt < count
+            if not live.any():
+                break
+            target = self.points[flights, np.minimum(nxt, count - 1)]
+            distance = np.linalg.norm(com_m - target[:, None, :], axis=-1)
+            valid = live[:, None] & (steps >= start[:, None]) & (steps < limit[:, None])
+            hit = valid & (distance <= self.course.radius_m)
+            any_hit = hit.any(axis=1)
+            first = np.where(any_hit, hit.argmax(axis=1), k)
+            before = valid & (steps <= first[:, None])
+            approach = np.where(before, distance, np.inf).min(axis=1)
+            closest = np.where(live, np.minimum(closest, approach), closest)
+            if not any_hit.any():
+                break
+            rows = np.flatnonzero(any_hit)
+            reached[rows, nxt[rows]] = (first_step + first[rows] + 1) * dt_s
+            nxt[rows] += 1
+            closest[rows] = np.inf
+            start[rows] = first[rows] + 1
+            finished = rows[nxt[rows] >= count]
+            done_at[finished] = first[finished] + 1
+        if commit:
+            self.next[flights], self.closest_m[flights] = nxt, closest
+            self.reached_s[flights] = reached
+        return done_at

@@ -1,0 +1,112 @@
+"""How a flight is run (FlightParams), and why it ends: the end reasons that the
+Python path, the compiled drive and the tasks share."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+# termination reasons
+TIME = "time"
+ALTITUDE = "altitude"
+NUMERICAL = "numerical_failure"
+COMPLETE = "course_complete"
+"""A flight with a course ends when it has passed its last point."""
+
+MIN_DT_S = 1e-6
+"""Smallest physics time step, s (the paper's is 83 times larger; the tightest
+stability bound, the servos', is 2e-4 s)."""
+MAX_DT_S = 0.01
+"""Largest physics time step, s."""
+
+
+class SimulationError(ValueError):
+    """A flight parameter is invalid; the message names it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightParams:
+    """How one flight is run."""
+
+    duration_s: float = 10.0
+    """Flight time, s. Source: Ooe et al."""
+    dt_s: float = 1e-4 / 1.2
+    """Physics time step, s. Source: Ooe et al. (120 000 steps per 10 s)."""
+    control_dt_s: float = 1e-3
+    """Controller period, s; a multiple of dt_s. Assumption: 100 calls per wingbeat."""
+    record_dt_s: float = 1e-3
+    """Sample interval of the stored trajectory, s; a multiple of dt_s."""
+    altitude_limit_m: float = 0.5
+    """A flight ends when |altitude - start| exceeds this, m. Source: Ooe et al."""
+    initial_pitch_rad: float = 0.0
+    """Body pitch at the start, nose up positive, rad. Assumption: level."""
+    initial_velocity_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Body velocity at the start, world frame, m/s. Assumption: at rest."""
+    divergence_speed_m_s: float = 100.0
+    """A body speed above this counts as numerical failure, m/s. Assumption."""
+    stroke_amplitude_rate_per_s: float = math.inf
+    """The most a controller's flapping amplitude factor changes per second, 1/s;
+    inf: each control step may jump to any factor. A command beyond it is met
+    over as many control steps as it takes. Without a limit, a controller's
+    first command reshapes the stroke within one control step (on the
+    swallowtail, amplitude 1.6 from the curve's 1 moves the target 30 deg in
+    1 ms), and the flight's track then depends on the time step up to 66 times
+    more than an unmodulated flight's (README, "Fast mode"). Assumption for
+    studies: 10 /s, the whole 0.6-1.6 range in one 10 Hz wingbeat."""
+    stroke_offset_rate_rad_s: float = math.inf
+    """The same for the flapping offset, rad/s (config: stroke_offset_rate_deg_s).
+    The joint's range comes first: where a growing amplitude would take the
+    stroke out of the joint, the offset moves further than this to keep it in."""
+
+    def steps(self, interval_s: float, name: str) -> int:
+        """interval_s as a whole number of physics steps; raises if it is not one."""
+        steps = round(interval_s / self.dt_s)
+        if steps < 1 or not math.isclose(steps * self.dt_s, interval_s, rel_tol=1e-6):
+            raise SimulationError(
+                f"flight.{name} ({interval_s} s) must be a whole multiple of flight.dt_s"
+                f" ({self.dt_s} s)")
+        return steps
+
+    def validate(self) -> None:
+        for name in ("duration_s", "dt_s", "control_dt_s", "record_dt_s", "altitude_limit_m",
+                     "divergence_speed_m_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise SimulationError(f"flight.{name} must be a number > 0, got {value!r}")
+        for name, key, unit, shown in (
+                ("stroke_amplitude_rate_per_s", "stroke_amplitude_rate_per_s", "1/s", 1.0),
+                ("stroke_offset_rate_rad_s", "stroke_offset_rate_deg_s", "deg/s",
+                 180 / math.pi)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value > 0 and not math.isnan(value)):
+                given = value * shown if isinstance(value, (int, float)) else value
+                raise SimulationError(f"flight.{key} must be a number > 0 ({unit}; inf: no"
+                                      f" limit), got {given!r}")
+        if not MIN_DT_S <= self.dt_s <= MAX_DT_S:
+            raise SimulationError(f"flight.dt_s must be in [{MIN_DT_S:g}, {MAX_DT_S:g}] s,"
+                                  f" got {self.dt_s}")
+        self.steps(self.control_dt_s, "control_dt_s")
+        self.steps(self.record_dt_s, "record_dt_s")
+        if self.duration_s < self.record_dt_s:
+            raise SimulationError(f"flight.duration_s must be at least flight.record_dt_s"
+                                  f" ({self.record_dt_s} s), got {self.duration_s}")
+        if abs(self.initial_pitch_rad) >= math.pi / 2:
+            raise SimulationError("flight.initial_pitch_deg must be within (-90, 90) deg")
+        if len(self.initial_velocity_m_s) != 3:
+            raise SimulationError("flight.initial_velocity_m_s must be 3 numbers")
+
+    @property
+    def nstep(self) -> int:
+        return max(1, round(self.duration_s / self.dt_s))
+
+    @property
+    def nsample(self) -> int:
+        """Samples of a flight's record, the start included."""
+        return self.nstep // round(self.record_dt_s / self.dt_s) + 1
+
+    def sample_bytes(self, nq: int, nv: int) -> int:
+        """Bytes one flight's samples take in memory (an upper bound of what
+        trajectory.npz holds uncompressed): float64 qpos, qvel and 22 numbers of
+        time, track, velocity, angles, commands, stroke modulation and force per
+        sample."""
+        return self.nsample * 8 * (nq + nv + 22)

@@ -1,0 +1,266 @@
+"""The Python face of the ``papilio.aero`` plugin: its parameters and its panels.
+
+The force itself is computed in C (``csrc/aero_plugin.c``) inside MuJoCo's
+step; this module configures it and reads back, for a given state, the force
+on every panel. ``papilio.physics.aero_reference`` holds an independent numpy version
+of the same formula, for tests and for the naive baseline of the benchmark.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from papilio import _native
+from papilio.physics import wind
+
+PLUGIN_NAME = "papilio.aero"
+MODELS = ("eq1", "quasisteady")
+"""The plugin's force models (config key ``model``; see csrc/aero_plugin.c)."""
+POSES = ("step", "midpoint")
+"""The poses that the air meets (config key ``pose``; AeroParams.pose)."""
+DICKINSON_1999_LIFT = (0.225, 1.58, 2.13, 7.20)
+"""C_L(a) = l0 + l1 sin(l2 a - l3), a and l3 in degrees. Source: Dickinson, Lehmann &
+Sane 1999, Science 284:1954 (a robotic Drosophila wing, Re about 100-200)."""
+DICKINSON_1999_DRAG = (1.92, 1.55, 2.04, 9.82)
+"""C_D(a) = d0 - d1 cos(d2 a - d3), a and d3 in degrees. Source: as the lift."""
+SANE_DICKINSON_2002_CROT = 0.5 * math.pi
+"""C_rot = pi (0.75 - x0) for rotation about x0 = 1/4 of the chord from the leading
+edge. Source: Sane & Dickinson 2002, J. Exp. Biol. 205:1087 (its theoretical value)."""
+_NCOL = 28
+"""Columns of the plugin's panel rows (checked against papilio_aero_ncol)."""
+
+_native.check_version(mujoco.mj_version())
+
+
+class AeroError(ValueError):
+    """An aerodynamics parameter is invalid; the message names it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class AeroParams:
+    """The force on every panel: eq. 1 of Ooe et al. (dF = 1/2 dA rho cd v_n^2,
+    against v_n) or quasi-steady translational lift and drag on the sheets."""
+
+    model: str = "eq1"
+    """One of MODELS. Source: eq1 is Ooe et al.'s."""
+    rho_kg_m3: float = 1.28
+    """Air density, kg/m^3. Source: Ooe et al. (air at about 5 degC)."""
+    cd: float = 2.2
+    """Eq. 1's drag coefficient (quasisteady: of the closed body's faces). Source:
+    Ooe et al. (twice a plate's 1.1)."""
+    wind_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Air velocity in the world frame, m/s. Assumption: still air."""
+    lift_coefficients: tuple[float, float, float, float] = DICKINSON_1999_LIFT
+    """quasisteady's C_L(a) = l0 + l1 sin(l2 a - l3) (a, l3 in deg)."""
+    drag_coefficients: tuple[float, float, float, float] = DICKINSON_1999_DRAG
+    """quasisteady's C_D(a) = d0 - d1 cos(d2 a - d3) (a, d3 in deg)."""
+    rotational: bool = False
+    """quasisteady: add the rotational force -C_rot rho c dA |v| (w . e) n, e the
+    in-plane axis across the flow (Sane & Dickinson 2002). Assumption: off, as in
+    the translational model the coefficients were fitted for."""
+    rotational_coefficient: float = SANE_DICKINSON_2002_CROT
+    """C_rot of the rotational force (dimensionless). Source: Sane & Dickinson 2002."""
+    added_mass: bool = False
+    """quasisteady: add the added mass -(pi/4) rho c dA dv_n/dt n (Sane & Dickinson
+    2001, J. Exp. Biol. 204:2607), dv_n/dt over the last step. Assumption: off."""
+    chord_m: float = 0.0
+    """Mean chord c of every sheet for the two terms above, m. 0: for papilio's
+    butterfly, the wing's area over its length; in the plugin alone, each
+    sheet's area over its bounding box's longest side. Assumption."""
+    gust: wind.GustParams = wind.GustParams()
+    """A discrete gust on top of wind_m_s (config section [gust]). Assumption: none."""
+    turbulence: wind.TurbulenceParams = wind.TurbulenceParams()
+    """Continuous turbulence (config section [turbulence]). Assumption: none."""
+    shear: wind.ShearParams = wind.ShearParams()
+    """A wind shear with height (config section [shear]). Assumption: none."""
+    pose: str = "step"
+    """One of POSES: the pose that the air meets. "step": the step's own, as MuJoCo
+    hands it over (Ooe et al.'s). "midpoint": the pose half a time step earlier,
+    each body turned back by half a step of its angular velocity, the pose that
+    semi-implicit Euler's velocity belongs to (papilio.config.fast)."""
+    momentum: bool = False
+    """Hold the butterfly's linear momentum to the impulse of gravity and the air
+    each step: corrects semi-implicit Euler's O(dt) pull on a flapping body
+    (papilio.config.fast). Assumption: off (MuJoCo's step as it is)."""
+
+    @property
+    def airflow(self) -> wind.Wind:
+        """The air's whole motion: wind_m_s and the three fields."""
+        return wind.Wind(tuple(self.wind_m_s), self.gust, self.turbulence, self.shear)
+
+    def validate(self) -> None:
+        if self.model not in MODELS:
+            raise AeroError(f"aero.model must be one of {', '.join(MODELS)}, got"
+                            f" {self.model!r}")
+        for name in ("rho_kg_m3", "cd"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise AeroError(f"aero.{name} must be a number >= 0, got {value!r}")
+        if len(self.wind_m_s) != 3 or not all(math.isfinite(w) for w in self.wind_m_s):
+            raise AeroError(f"aero.wind_m_s must be 3 finite numbers, got {self.wind_m_s!r}")
+        for name in ("lift_coefficients", "drag_coefficients"):
+            value = getattr(self, name)
+            if len(value) != 4 or not all(math.isfinite(c) for c in value):
+                raise AeroError(f"aero.{name} must be 4 finite numbers, got {value!r}")
+        for name in ("rotational", "added_mass", "momentum"):
+            if not isinstance(getattr(self, name), bool):
+                raise AeroError(f"aero.{name} must be true or false, got"
+                                f" {getattr(self, name)!r}")
+        value = self.rotational_coefficient
+        if isinstance(value, bool) or not (isinstance(value, (int, float))
+                                           and math.isfinite(value)):
+            raise AeroError(f"aero.rotational_coefficient must be a finite number, got {value!r}")
+        value = self.chord_m
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise AeroError(f"aero.chord_m must be a number >= 0 (0: each sheet's own), got"
+                            f" {value!r}")
+        if self.pose not in POSES:
+            raise AeroError(f"aero.pose must be one of {', '.join(POSES)}, got {self.pose!r}")
+        if self.model != "quasisteady" and (self.rotational or self.added_mass):
+            raise AeroError("aero.rotational and aero.added_mass are terms of the quasisteady"
+                            f" model; aero.model is {self.model!r}")
+        try:
+            self.airflow.validate()
+        except wind.WindError as error:
+            raise AeroError(str(error)) from None
+
+    def plugin_config(self) -> dict[str, str]:
+        """The plugin instance's config attributes (MJCF <config key value>)."""
+        config = {"model": self.model, "rho": repr(float(self.rho_kg_m3)),
+                  "cd": repr(float(self.cd)),
+                  "wind": " ".join(repr(float(w)) for w in self.wind_m_s)}
+        if self.model == "quasisteady":
+            config["lift"] = " ".join(repr(float(c)) for c in self.lift_coefficients)
+            config["drag"] = " ".join(repr(float(c)) for c in self.drag_coefficients)
+            if self.rotational:
+                config["rotational"] = "on"
+                config["crot"] = repr(float(self.rotational_coefficient))
+            if self.added_mass:
+                config["added_mass"] = "on"
+            if (self.rotational or self.added_mass) and self.chord_m > 0:
+                config["chord"] = repr(float(self.chord_m))
+        if self.pose != "step":
+            config["pose"] = self.pose
+        if self.momentum:
+            config["momentum"] = "on"
+        config.update(self.airflow.plugin_config())
+        return config
+
+
+def add_instance(spec: mujoco.MjSpec, params: AeroParams, name: str = "aero") -> str:
+    """Declare a papilio.aero instance in spec; attach bodies with attach()."""
+    params.validate()
+    spec.activate_plugin(PLUGIN_NAME)
+    instance = spec.add_plugin(name=name, plugin_name=PLUGIN_NAME, active=True)
+    instance.config = params.plugin_config()
+    return name
+
+
+def hold_off(spec: mujoco.MjSpec) -> None:
+    """Turn the momentum hold off in every papilio.aero instance of spec, for a
+    butterfly whose body is held (no free joint): a held body is no free tree, and
+    the plugin refuses the hold there."""
+    for plugin in spec.plugins:
+        if plugin.plugin_name == PLUGIN_NAME and plugin.config:
+            config = dict(plugin.config)
+            config.pop("momentum", None)
+            plugin.config = config
+
+
+def attach(body: mujoco.MjsBody, instance: str) -> None:
+    """Give body's geoms panels of the instance named instance."""
+    body.plugin.name = instance
+    body.plugin.active = True
+
+
+@dataclasses.dataclass(frozen=True)
+class PanelForces:
+    """Every panel's force for one state; arrays over the n panels, world frame."""
+
+    body: np.ndarray
+    """(n,) body id of each panel."""
+    geom: np.ndarray
+    """(n,) geom id of each panel."""
+    two_sided: np.ndarray
+    """(n,) True for sheet panels, False for faces of closed surfaces."""
+    area: np.ndarray
+    """(n,) panel area, m^2."""
+    centroid: np.ndarray
+    """(n, 3) panel centroid, m."""
+    normal: np.ndarray
+    """(n, 3) unit normal."""
+    velocity: np.ndarray
+    """(n, 3) centroid velocity relative to the air, m/s."""
+    force: np.ndarray
+    """(n, 3) aerodynamic force, N."""
+    lift: np.ndarray
+    """(n, 3) translational force across the panel's velocity, N (eq. 1: its force's part)."""
+    drag: np.ndarray
+    """(n, 3) translational force along the panel's velocity, N."""
+    rotational: np.ndarray
+    """(n, 3) quasisteady's rotational force, N (zero unless aero.rotational)."""
+    added_mass: np.ndarray
+    """(n, 3) quasisteady's added-mass force, N (zero unless aero.added_mass);
+    force = lift + drag + rotational + added_mass."""
+
+    def body_force(self, nbody: int) -> np.ndarray:
+        """(nbody, 3) total aerodynamic force on each body, N."""
+        total = np.zeros((nbody, 3))
+        np.add.at(total, self.body, self.force)
+        return total
+
+    def body_torque(self, data: mujoco.MjData) -> np.ndarray:
+        """(nbody, 3) aerodynamic torque on each body about its centre of mass, N m."""
+        total = np.zeros((len(data.xipos), 3))
+        arm = self.centroid - data.xipos[self.body]
+        np.add.at(total, self.body, np.cross(arm, self.force))
+        return total
+
+
+def panel_loops(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[str, ...]:
+    """The build of the panel loops that each papilio.aero instance of data runs:
+    'avx2' (config loops = 'auto', the default, on a CPU with AVX2) or 'portable'.
+    Both give the same bits; the AVX2 build is the faster."""
+    lib = _native.library()
+    names = [lib.papilio_aero_loops(model._address, data._address, instance)
+             for instance in range(model.nplugin)]
+    found = tuple(name.decode() for name in names if name is not None)
+    if not found:
+        raise AeroError(f"the model has no {PLUGIN_NAME} instance")
+    return found
+
+
+def panel_forces(model: mujoco.MjModel, data: mujoco.MjData) -> PanelForces:
+    """The force on every panel of every papilio.aero instance, for data's state.
+
+    Runs mj_forward on data first (qpos, qvel and time are unchanged; with added
+    mass, plugin_state takes the velocities at data's time, as the step would),
+    then asks the plugin for each panel, so the numbers are exactly those of the step.
+    """
+    mujoco.mj_forward(model, data)
+    lib = _native.library()
+    if lib.papilio_aero_ncol() != _NCOL:
+        raise AeroError(f"the compiled plugin writes {lib.papilio_aero_ncol()} columns per"
+                        f" panel, papilio.aero reads {_NCOL}: reinstall papilio")
+    blocks = []
+    for instance in range(model.nplugin):
+        npanel = lib.papilio_aero_npanel(model._address, data._address, instance)
+        if npanel < 0:
+            continue  # another plugin
+        rows = np.zeros((npanel, _NCOL))
+        lib.papilio_aero_panels(model._address, data._address, instance,
+                                rows.ctypes.data)
+        blocks.append(rows)
+    if not blocks:
+        raise AeroError(f"the model has no {PLUGIN_NAME} instance")
+    rows = np.concatenate(blocks)
+    return PanelForces(
+        body=rows[:, 0].astype(int), geom=rows[:, 1].astype(int),
+        two_sided=rows[:, 2] > 0.5, area=rows[:, 3], centroid=rows[:, 4:7],
+        normal=rows[:, 7:10], velocity=rows[:, 10:13], force=rows[:, 13:16],
+        lift=rows[:, 16:19], drag=rows[:, 19:22], rotational=rows[:, 22:25],
+        added_mass=rows[:, 25:28])

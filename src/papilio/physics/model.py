@@ -1,0 +1,341 @@
+"""Morphology -> MuJoCo: the butterfly as an MjSpec and a compiled MjModel.
+
+Three rigid bodies: ``body`` (free-floating) and ``wing_left``/``wing_right``,
+each wing with a flapping hinge (about the body's long axis) and a feathering
+hinge (about the wing's span, carried by the flapping). Position servos with
+feed-forward drive all four hinges. Every body carries papilio.aero panels.
+No contacts: the butterfly is in the air.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from papilio.physics import aero, morphology
+
+BODY = "body"
+WINGS = ("wing_left", "wing_right")
+FLAP_JOINTS = ("flap_left", "flap_right")
+FEATHER_JOINTS = ("feather_left", "feather_right")
+GRAVITY_M_S2 = 9.81
+"""Standard gravity, m/s^2 (assumption: the paper gives the weight 3.13 mN)."""
+START_HEIGHT_M = 1.0
+"""Height of the body's frame above the (visual only) ground at qpos0, m."""
+
+# Swallowtail colours for viewers and renderers (sRGB, alpha): a black wing
+# whose yellow field leaves a black outer band, on a black body
+_WING_RGBA = (0.08, 0.07, 0.06, 1.0)
+_FIELD_RGBA = (0.96, 0.83, 0.30, 1.0)
+_BODY_RGBA = (0.10, 0.09, 0.08, 1.0)
+_FIELD_SCALE = 0.78
+"""Size of the yellow field relative to the wing, about the wing's centroid."""
+_FIELD_LIFT_M = 5e-5
+"""Height of the field above and below the wing plate, m (visual only)."""
+
+
+class ModelError(ValueError):
+    """A model parameter is invalid; the message names it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ServoParams:
+    """Position servos on the wing hinges, tuned per joint to one response."""
+
+    natural_frequency_rad_s: float = 1.0e4
+    """Servo natural frequency, rad/s. Assumption: far above the 63 rad/s
+    wingbeat, so the wing follows its target to ~0.01 deg."""
+    damping_ratio: float = 1.0
+    """Servo damping ratio. Assumption: critical damping."""
+
+    def validate(self) -> None:
+        if not (math.isfinite(self.natural_frequency_rad_s) and self.natural_frequency_rad_s > 0):
+            raise ModelError("servo.natural_frequency_rad_s must be > 0, got"
+                             f" {self.natural_frequency_rad_s!r}")
+        if not (math.isfinite(self.damping_ratio) and self.damping_ratio > 0):
+            raise ModelError(f"servo.damping_ratio must be > 0, got {self.damping_ratio!r}")
+
+    def feedforward(self, angle: np.ndarray, rate: np.ndarray,
+                    acceleration: np.ndarray) -> np.ndarray:
+        """The servo command that makes the joint follow angle(t) exactly.
+
+        With kp = I wn^2 and kv = 2 zeta wn I the joint obeys
+        I q'' = kp (ctrl - q) - kv q'; ctrl = q_d + (2 zeta / wn) q_d' +
+        q_d'' / wn^2 leaves e'' + 2 zeta wn e' + wn^2 e = 0 for e = q - q_d.
+        """
+        wn = self.natural_frequency_rad_s
+        return angle + (2 * self.damping_ratio / wn) * rate + acceleration / wn**2
+
+
+@dataclasses.dataclass(frozen=True)
+class ButterflyModel:
+    """A compiled butterfly and the addresses the simulation needs."""
+
+    spec: mujoco.MjSpec
+    model: mujoco.MjModel
+    butterfly: morphology.ButterflyParams
+    aero: aero.AeroParams
+    servo: ServoParams
+    body_id: int
+    flap_qpos: np.ndarray
+    """(2,) qpos addresses of the left and right flapping joints."""
+    feather_qpos: np.ndarray
+    """(2,) qpos addresses of the left and right feathering joints."""
+    flap_ctrl: np.ndarray
+    """(2,) ctrl indices of the flapping servos."""
+    feather_ctrl: np.ndarray
+    """(2,) ctrl indices of the feathering servos."""
+
+    def to_xml(self) -> str:
+        """MJCF of the model (meshes inline), loadable wherever papilio is installed."""
+        return self.spec.to_xml()
+
+
+def _build_spec(butterfly: morphology.ButterflyParams, aero_params: aero.AeroParams,
+                timestep_s: float, with_plugin: bool) -> mujoco.MjSpec:
+    spec = mujoco.MjSpec()
+    _set_options(spec, timestep_s)
+    instance = aero.add_instance(spec, aero_params) if with_plugin else None
+    _add_scene(spec)
+    body = _add_body(spec, butterfly, instance)
+    for side, wing_name, flap, feather in zip((+1, -1), WINGS, FLAP_JOINTS, FEATHER_JOINTS):
+        _add_wing(spec, body, butterfly, side, wing_name, flap, feather, instance)
+    return spec
+
+
+def _set_options(spec: mujoco.MjSpec, timestep_s: float) -> None:
+    """The physics options: Euler at timestep_s, gravity, no fluid, no constraints."""
+    spec.modelname = "papilio_butterfly"
+    spec.compiler.degree = False
+    spec.option.timestep = timestep_s
+    # semi-implicit Euler; the servos' damping is joint damping, which Euler
+    # integrates implicitly (M + dt D), so the stiff servos stay stable
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    spec.option.gravity = [0.0, 0.0, -GRAVITY_M_S2]
+    spec.option.density = 0.0  # MuJoCo's own fluid model stays off:
+    spec.option.viscosity = 0.0  # papilio.aero is the only air
+    # no contacts in the air, and the servos keep the hinges inside their
+    # ranges (targets are checked or clipped), so no constraint is ever active
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    # a blow-up must stay visible in the state, never restart the flight silently
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+    spec.visual.global_.offwidth = 1920
+    spec.visual.global_.offheight = 1080
+    spec.stat.extent = 0.15
+    spec.stat.center = [0.0, 0.0, START_HEIGHT_M]
+
+
+def _add_scene(spec: mujoco.MjSpec) -> None:
+    """The sky, the ground and the lights of viewers and videos."""
+    # the scene for viewers and videos: a headlight and an oblique sun shade the wings
+    # and the body apart; the sky is light blue and the ground pale grey-green, neither
+    # yellow nor black, so that the swallowtail stands out (the video tests find it by colour)
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.55, 0.55, 0.55]
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=256, height=256,
+                     rgb1=[0.55, 0.72, 0.92], rgb2=[0.95, 0.97, 1.0])
+    grid = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
+                            rgb1=[0.80, 0.82, 0.76], rgb2=[0.72, 0.75, 0.68])
+    ground = spec.add_material(name="ground", texrepeat=[20, 20])
+    ground.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = grid.name
+    world = spec.worldbody
+    world.add_light(name="sun", pos=[0, 0, 5], dir=[0.3, 0.4, -0.87],
+                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    world.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[20, 20, 0.1],
+                   material="ground", contype=0, conaffinity=0)
+
+
+def _add_body(spec: mujoco.MjSpec, butterfly: morphology.ButterflyParams, instance
+              ) -> mujoco.MjsBody:
+    """The body on its free joint, with its mesh, its panels and the tracking camera."""
+    world = spec.worldbody
+    body = world.add_body(name=BODY, pos=[0.0, 0.0, START_HEIGHT_M])
+    body.add_freejoint(name="root")
+    vertices, faces = morphology.body_mesh(butterfly)
+    spec.add_mesh(name="body", uservert=vertices.ravel().tolist(),
+                  userface=faces.ravel().tolist())
+    body.add_geom(name="body", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="body",
+                  mass=butterfly.body_mass_kg, rgba=_BODY_RGBA, contype=0, conaffinity=0)
+    if instance:
+        aero.attach(body, instance)
+    body.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+                    pos=[-0.12, -0.22, 0.10], xyaxes=[0.88, -0.48, 0, 0.2, 0.37, 0.91])
+    return body
+
+
+def _add_wing(spec: mujoco.MjSpec, body: mujoco.MjsBody, butterfly: morphology.ButterflyParams,
+              side: int, wing_name: str, flap: str, feather: str, instance) -> None:
+    """One wing (side +1 left, -1 right) on its flapping and feathering hinges,
+    with its mesh, its colour pattern and its panels."""
+    hx, hy, hz = butterfly.hinge_pos_m
+    wing = body.add_body(name=wing_name, pos=[hx, side * hy, hz])
+    vertices, faces = morphology.wing_mesh(butterfly, side)
+    com, inertia = _wing_inertia(vertices, faces, butterfly.wing_mass_kg)
+    wing.explicitinertial = True
+    wing.mass = butterfly.wing_mass_kg
+    wing.ipos = com
+    wing.fullinertia = _full(inertia)
+    # flapping about the long axis: +x raises the left wing, -x the right
+    wing.add_joint(name=flap, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[side, 0, 0],
+                   range=list(butterfly.flap_range_rad),
+                   limited=mujoco.mjtLimited.mjLIMITED_TRUE)
+    # feathering about the span: -y lifts the leading edge on both sides
+    wing.add_joint(name=feather, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0],
+                   range=list(butterfly.feather_range_rad),
+                   limited=mujoco.mjtLimited.mjLIMITED_TRUE)
+    mesh = spec.add_mesh(name=wing_name, uservert=vertices.ravel().tolist(),
+                         userface=faces.ravel().tolist())
+    mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+    wing.add_geom(name=wing_name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=wing_name,
+                  mass=0, rgba=_WING_RGBA, contype=0, conaffinity=0)
+    # the colour pattern: a body welded to the wing, without mass or panels
+    field = vertices.copy()
+    field[:, :2] = com[:2] + _FIELD_SCALE * (vertices[:, :2] - com[:2])
+    spec.add_mesh(name=f"{wing_name}_field", uservert=field.ravel().tolist(),
+                  userface=faces.ravel().tolist()).inertia = (
+        mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
+    pattern = wing.add_body(name=f"{wing_name}_pattern")
+    for lift in (_FIELD_LIFT_M, -_FIELD_LIFT_M):
+        pattern.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"{wing_name}_field",
+                         pos=[0, 0, lift], mass=0, rgba=_FIELD_RGBA, contype=0,
+                         conaffinity=0)
+    if instance:
+        aero.attach(wing, instance)
+
+
+WING_THICKNESS_M = 1e-5
+"""Membrane thickness given to a wing whose flat-plate inertia MuJoCo rejects, m.
+Assumption: the order of a wing membrane's thickness; it changes the moments
+by about 3e-8 of themselves."""
+
+
+def _wing_inertia(vertices: np.ndarray, faces: np.ndarray, mass_kg: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The wing's centre of mass and inertia: a flat plate's, or, where rounding
+    puts the flat plate's principal moments just past A + B = C (which MuJoCo's
+    compiler rejects, as it does for fine wing meshes), a plate WING_THICKNESS_M
+    thick."""
+    com, inertia = morphology.plate_inertia(vertices, faces, mass_kg)
+    probe = mujoco.MjSpec()
+    body = probe.worldbody.add_body(mass=mass_kg, explicitinertial=True,
+                                    fullinertia=_full(inertia))
+    body.add_freejoint()
+    try:
+        probe.compile()
+    except ValueError:
+        com, inertia = morphology.plate_inertia(vertices, faces, mass_kg, WING_THICKNESS_M)
+    return com, inertia
+
+
+def _full(inertia: np.ndarray) -> list[float]:
+    """MuJoCo's fullinertia (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) of a 3 x 3 tensor."""
+    return [inertia[0, 0], inertia[1, 1], inertia[2, 2],
+            inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+
+
+def wing_area_m2(butterfly: morphology.ButterflyParams) -> float:
+    """One wing's area, m^2: that of its panel mesh."""
+    vertices, faces = morphology.wing_mesh(butterfly)
+    return float(morphology.triangle_areas(vertices, faces).sum())
+
+
+def mean_wing_chord_m(butterfly: morphology.ButterflyParams) -> float:
+    """A wing's mean chord, m: its area over its length (the largest distance of
+    its outline from the root)."""
+    return wing_area_m2(butterfly) / butterfly.wing_length_m
+
+
+def _with_wing_chord(butterfly: morphology.ButterflyParams, params: aero.AeroParams
+                     ) -> aero.AeroParams:
+    """params for the plugin: where the rotational force or added mass needs a
+    chord and none is set, the wings' mean chord (the plugin's own rule, a
+    sheet's area over its bounding box's longest side, takes the diagonal of a
+    broad butterfly wing)."""
+    if params.chord_m > 0 or not (params.rotational or params.added_mass):
+        return params
+    return dataclasses.replace(params, chord_m=mean_wing_chord_m(butterfly))
+
+
+def _check_added_mass(model: mujoco.MjModel, butterfly: morphology.ButterflyParams,
+                      params: aero.AeroParams) -> None:
+    """Refuse added mass on a wing that carries more air than its own mass.
+
+    The plugin's added mass, -(pi/4) rho c dA dv_n/dt on each panel, takes
+    dv_n/dt from the last step, so its force lags by a step; a body whose
+    added mass m_a exceeds its mass m then amplifies each step's error by
+    m_a / m and diverges (test_aero's falling plate is stable at m_a = m / 2).
+    """
+    added = 0.25 * math.pi * params.rho_kg_m3 * params.chord_m * wing_area_m2(butterfly)
+    for wing in WINGS:
+        mass = float(model.body_mass[model.body(wing).id])
+        if added >= mass:
+            raise ModelError(
+                f"aero.added_mass: the added mass of the wing ({added * 1e3:.4f} g of air,"
+                f" (pi/4) rho c A) is not below its mass ({mass * 1e3:.4f} g), where the"
+                " plugin's added mass, which lags a step, is unstable; set aero.added_mass ="
+                " false, or make the wing heavier than the air it carries")
+
+
+def _joint_inertia(model: mujoco.MjModel, dofs: list[int]) -> np.ndarray:
+    """M_jj at qpos0: a hinge's inertia with the other joints held.
+
+    Both wings flap together, so the body barely rolls and the wing's own
+    inertia about its hinge is what the servo moves.
+    """
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    mass_matrix = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, mass_matrix)
+    return mass_matrix[dofs, dofs]
+
+
+def build(butterfly: morphology.ButterflyParams | None = None,
+          aero_params: aero.AeroParams | None = None,
+          servo: ServoParams | None = None,
+          timestep_s: float = 1e-4 / 1.2, with_plugin: bool = True,
+          check_added_mass: bool = True) -> ButterflyModel:
+    """Build and compile the butterfly; dt defaults to the paper's (1/1.2) 1e-4 s.
+
+    with_plugin=False leaves out papilio.aero (the same model in vacuum), for
+    the naive Python baseline that applies the forces itself. With
+    aero_params.added_mass, a wing whose added mass is not below its own mass
+    raises ModelError (the plugin's lagged added mass is unstable there), unless
+    check_added_mass is False (to test the force itself).
+    """
+    butterfly = butterfly or morphology.preset("ooe2009")
+    aero_params = aero_params or aero.AeroParams()
+    servo = servo or ServoParams()
+    butterfly.validate()
+    aero_params.validate()
+    servo.validate()
+    if not (math.isfinite(timestep_s) and 0 < timestep_s <= 0.01):
+        raise ModelError(f"flight.dt_s must be in (0, 0.01] s, got {timestep_s!r}")
+
+    plugin_params = _with_wing_chord(butterfly, aero_params)
+    spec = _build_spec(butterfly, plugin_params, timestep_s, with_plugin)
+    joints = FLAP_JOINTS + FEATHER_JOINTS
+    for joint in joints:  # gains are set below, once the inertia is known
+        spec.add_actuator(name=joint, target=joint,
+                          trntype=mujoco.mjtTrn.mjTRN_JOINT).set_to_position(kp=1.0, kv=0.0)
+    model = spec.compile()
+    dofs = [model.joint(j).dofadr[0] for j in joints]
+    wn, zeta = servo.natural_frequency_rad_s, servo.damping_ratio
+    for joint, inertia in zip(joints, _joint_inertia(model, dofs)):
+        spec.actuator(joint).set_to_position(kp=inertia * wn**2, kv=0.0)
+        spec.joint(joint).damping = [2 * zeta * wn * inertia, 0.0, 0.0]
+    model = spec.compile()
+    if with_plugin and aero_params.added_mass and check_added_mass:
+        _check_added_mass(model, butterfly, plugin_params)
+
+    return ButterflyModel(
+        spec=spec, model=model, butterfly=butterfly, aero=aero_params, servo=servo,
+        body_id=model.body(BODY).id,
+        flap_qpos=np.array([model.joint(j).qposadr[0] for j in FLAP_JOINTS]),
+        feather_qpos=np.array([model.joint(j).qposadr[0] for j in FEATHER_JOINTS]),
+        flap_ctrl=np.array([model.actuator(j).id for j in FLAP_JOINTS]),
+        feather_ctrl=np.array([model.actuator(j).id for j in FEATHER_JOINTS]))

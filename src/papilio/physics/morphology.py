@@ -1,0 +1,299 @@
+"""The butterfly's shape and mass: parameters, planform, panel meshes, inertia.
+
+Everything here is plain numpy and knows nothing of MuJoCo; ``papilio.physics.model``
+turns it into an MjSpec. Frames: the body frame has x forward (toward the head),
+y to the left, z up. A wing's frame coincides with the body frame when its
+flapping and feathering angles are zero and has its origin at the wing root.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import pathlib
+from typing import Mapping
+
+import numpy as np
+
+from papilio.data import DATA_DIR
+
+MAX_WING_RINGS = 100
+"""Most radial panel divisions of a wing (butterfly.wing_rings)."""
+MAX_BODY_SEGMENTS = 256
+"""Most panels around the body (butterfly.body_segments)."""
+MAX_TABLE_ROWS = 1000
+"""Most data rows of a planform, body-profile or keyframe table."""
+MAX_TABLE_BYTES = 1_000_000
+"""Largest table file, bytes."""
+MAX_PANELS = 20_000
+"""Most aerodynamic panels of a butterfly, wings and body together (the
+aerodynamics' cost per step grows with them: the paper model has 228)."""
+
+
+class MorphologyError(ValueError):
+    """A morphology parameter or data file is invalid; the message names it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ButterflyParams:
+    """A butterfly of three rigid bodies: the body and one flat plate per wing.
+
+    Angles are in radians; the ``*_deg`` helpers in ``papilio.config.schema`` take
+    degrees at the edges.
+    """
+
+    body_mass_kg: float = 0.266e-3
+    """Mass of head, thorax and abdomen together, kg. Source: Ooe et al."""
+    wing_mass_kg: float = 0.0265e-3
+    """Mass of one wing (fore + hind), kg. Source: Ooe et al."""
+    wing_length_m: float = 0.055
+    """Largest root-to-outline distance of one wing, m. Source: Ooe et al."""
+    body_length_m: float = 0.030
+    """Head-to-abdomen length, m. Assumption: a typical P. xuthus."""
+    flap_range_rad: tuple[float, float] = (math.radians(-75.0), math.radians(90.0))
+    """Flapping joint range, rad; positive raises the wing. Source: Ooe et al."""
+    feather_range_rad: tuple[float, float] = (math.radians(-5.0), math.radians(20.0))
+    """Feathering joint range, rad; positive lifts the leading edge. Source: Ooe et al."""
+    hinge_pos_m: tuple[float, float, float] = (0.0, 0.0028, 0.0010)
+    """Left wing root in the body frame, m (the right one mirrors y).
+    Assumption: on the thorax's side, slightly dorsal."""
+    planform: str = "planform_papilio_xuthus.csv"
+    """Wing outline CSV: a file in papilio/data or a path. Source: see the file."""
+    body_profile: str = "body_papilio_xuthus.csv"
+    """Body profile CSV: a file in papilio/data or a path. Source: see the file."""
+    wing_rings: int = 2
+    """Radial panel divisions of the wing mesh. Assumption (panel resolution)."""
+    body_segments: int = 6
+    """Panels around the body's circumference. Assumption (panel resolution)."""
+
+    def validate(self) -> None:
+        """Raise MorphologyError naming the first invalid field."""
+        for name in ("body_mass_kg", "wing_mass_kg", "wing_length_m", "body_length_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise MorphologyError(f"butterfly.{name} must be a number > 0, got {value!r}")
+        for name, limit in (("flap_range", 180), ("feather_range", 90)):
+            lo, hi = np.degrees(getattr(self, f"{name}_rad"))
+            if not -limit <= lo < hi <= limit:
+                raise MorphologyError(
+                    f"butterfly.{name}_deg must satisfy -{limit} <= low < high <= {limit} deg,"
+                    f" got [{lo:.6g}, {hi:.6g}]")
+        if len(self.hinge_pos_m) != 3 or not all(map(math.isfinite, self.hinge_pos_m)):
+            raise MorphologyError(f"butterfly.hinge_pos_m must be 3 finite numbers, got"
+                                  f" {self.hinge_pos_m!r}")
+        if not 1 <= self.wing_rings <= MAX_WING_RINGS:
+            raise MorphologyError(f"butterfly.wing_rings must be an integer in [1,"
+                                  f" {MAX_WING_RINGS}], got {self.wing_rings}")
+        if not 3 <= self.body_segments <= MAX_BODY_SEGMENTS:
+            raise MorphologyError(f"butterfly.body_segments must be an integer in [3,"
+                                  f" {MAX_BODY_SEGMENTS}], got {self.body_segments}")
+        wing, body = panel_counts(self)
+        if 2 * wing + body > MAX_PANELS:
+            raise MorphologyError(
+                f"butterfly.wing_rings = {self.wing_rings} and butterfly.body_segments ="
+                f" {self.body_segments} give {2 * wing + body:,} panels ({wing:,} per wing from"
+                f" butterfly.planform, {body:,} on the body from butterfly.body_profile); at"
+                f" most {MAX_PANELS:,}: lower them")
+
+    @property
+    def total_mass_kg(self) -> float:
+        return self.body_mass_kg + 2 * self.wing_mass_kg
+
+
+def panel_counts(params: ButterflyParams) -> tuple[int, int]:
+    """Panels of one wing and of the body, from the tables' sizes alone."""
+    outline = read_table(params.planform, ("span_m", "chord_m"))
+    profile = read_table(params.body_profile, ("axial_m", "radius_m"))
+    wing = (len(outline) - 1) * (2 * params.wing_rings - 1)
+    body = 2 * params.body_segments * max(0, len(profile) - 2)
+    return wing, body
+
+
+PRESETS: Mapping[str, ButterflyParams] = {
+    # Ooe, Suzuki, Yamamoto, Furukawa: the swallowtail model of the paper.
+    "ooe2009": ButterflyParams(),
+}
+
+
+def preset(name: str) -> ButterflyParams:
+    """The named preset; raises MorphologyError listing the known names."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise MorphologyError(
+            f"unknown preset {name!r}; choose one of: {', '.join(sorted(PRESETS))}") from None
+
+
+def resolve_data_file(name: str) -> pathlib.Path:
+    """A data file by bare name (papilio/data) or by path."""
+    path = pathlib.Path(name)
+    if not path.is_absolute() and not path.exists():
+        path = DATA_DIR / name
+    return path
+
+
+def read_table(name: str, columns: tuple[str, ...]) -> np.ndarray:
+    """Read a CSV with '#' comment lines and the given header; (n, len(columns))."""
+    path = resolve_data_file(name)
+    try:
+        if path.stat().st_size > MAX_TABLE_BYTES:
+            raise MorphologyError(f"{path}: a table file may hold at most {MAX_TABLE_BYTES:,}"
+                                  f" bytes, this one has {path.stat().st_size:,}")
+        lines = [line for line in path.read_text().splitlines()
+                 if line.strip() and not line.lstrip().startswith("#")]
+    except OSError as error:
+        raise MorphologyError(f"cannot read {path}: {error.strerror}") from None
+    rows = list(csv.reader(lines))
+    if not rows or tuple(cell.strip() for cell in rows[0]) != columns:
+        raise MorphologyError(f"{path}: the first non-comment line must be {','.join(columns)}")
+    if len(rows) - 1 > MAX_TABLE_ROWS:
+        raise MorphologyError(f"{path}: a table may hold at most {MAX_TABLE_ROWS} rows, this"
+                              f" one has {len(rows) - 1}")
+    try:
+        table = np.array([[float(cell) for cell in row] for row in rows[1:]], dtype=float)
+    except ValueError as error:
+        raise MorphologyError(f"{path}: {error}") from None
+    if table.ndim != 2 or table.shape[1] != len(columns) or not np.all(np.isfinite(table)):
+        raise MorphologyError(f"{path}: every row needs {len(columns)} finite numbers")
+    return table
+
+
+# ------------------------------------------------------------------ wing
+
+
+def wing_outline(params: ButterflyParams) -> np.ndarray:
+    """The wing outline in the left wing's frame: (n, 2) as (x chord, y span), m.
+
+    Scaled so that the largest distance from the root is ``wing_length_m``.
+    """
+    table = read_table(params.planform, ("span_m", "chord_m"))
+    span, chord = table[:, 0], table[:, 1]
+    if len(table) < 3:
+        raise MorphologyError(f"{params.planform}: an outline needs at least 3 points")
+    angle = np.arctan2(chord, span)
+    if np.any(np.diff(angle) >= 0) or np.any(span < 0):
+        raise MorphologyError(
+            f"{params.planform}: the outline must be star-shaped about the root: span >= 0"
+            " and atan2(chord, span) strictly decreasing from one point to the next")
+    scale = params.wing_length_m / np.max(np.hypot(span, chord))
+    return np.column_stack([chord, span]) * scale
+
+
+def wing_mesh(params: ButterflyParams, side: int = +1) -> tuple[np.ndarray, np.ndarray]:
+    """The flat panel mesh of one wing in its own frame (z = 0 plane).
+
+    The outline is star-shaped about the root, so the wing is a fan of sectors
+    from the root; each sector is cut into ``wing_rings`` bands by copies of
+    the outline scaled about the root. side is +1 for the left wing, -1 for the
+    right (y mirrored). Faces are wound so that their normals point up (+z).
+
+    Returns:
+      vertices (nv, 3) in m and faces (nf, 3) vertex indices; the mesh is open,
+      so the aerodynamics treats every face as a two-sided panel.
+    """
+    outline = wing_outline(params)
+    rings = params.wing_rings
+    npoint = len(outline)
+    vertices = [np.zeros(3)]  # the root
+    for ring in range(1, rings + 1):
+        for x, y in outline * (ring / rings):
+            vertices.append(np.array([x, y, 0.0]))
+    vertices = np.array(vertices)
+
+    def index(ring: int, point: int) -> int:
+        return 0 if ring == 0 else 1 + (ring - 1) * npoint + point
+
+    faces = []
+    for point in range(npoint - 1):
+        # going from point to point + 1 turns counter-clockwise seen from +z
+        # in (x chord, y span), so (root, point, point + 1) has its normal up
+        faces.append((index(0, 0), index(1, point), index(1, point + 1)))
+        for ring in range(1, rings):
+            a, b = index(ring, point), index(ring, point + 1)
+            c, d = index(ring + 1, point), index(ring + 1, point + 1)
+            faces.append((a, c, d))
+            faces.append((a, d, b))
+    faces = np.array(faces, dtype=np.int32)
+    if side < 0:
+        vertices = vertices * np.array([1.0, -1.0, 1.0])
+        faces = faces[:, ::-1].copy()
+    return vertices, faces
+
+
+def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area of each face, m^2: (nf,)."""
+    p = vertices[faces]
+    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+
+def plate_inertia(vertices: np.ndarray, faces: np.ndarray, mass: float,
+                  thickness_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Centre of mass and inertia tensor of a plate of uniform areal density.
+
+    Exact for the triangulated surface: each triangle's second moment is
+    area/12 * (sum_i v_i v_i^T + s s^T) with s the sum of its vertices. A
+    plate in the z = 0 plane with thickness_m > 0 also has mass t^2/12 of
+    second moment across it, which lifts its principal moments off the
+    boundary A + B = C of a flat sheet.
+
+    Returns:
+      com (3,) in m and the inertia tensor about the com (3, 3) in kg m^2,
+      both in the mesh's frame.
+    """
+    p = vertices[faces]  # (nf, 3, 3)
+    area = triangle_areas(vertices, faces)
+    density = mass / area.sum()
+    s = p.sum(axis=1)
+    com = (area[:, None] * s / 3).sum(axis=0) / area.sum()
+    second = np.einsum("f,fij->ij", area / 12,
+                       np.einsum("fki,fkj->fij", p, p) + np.einsum("fi,fj->fij", s, s))
+    second = density * second - mass * np.outer(com, com)  # about the com
+    second[2, 2] += mass * thickness_m**2 / 12
+    inertia = np.trace(second) * np.eye(3) - second
+    return com, inertia
+
+
+# ------------------------------------------------------------------ body
+
+
+def body_mesh(params: ButterflyParams) -> tuple[np.ndarray, np.ndarray]:
+    """The closed surface of the body as a mesh of revolution about the x axis.
+
+    Returns:
+      vertices (nv, 3) in m in the body frame and faces (nf, 3), wound so that
+      normals point outward (the aerodynamics treats each face as one-sided).
+    """
+    table = read_table(params.body_profile, ("axial_m", "radius_m"))
+    axial, radius = table[:, 0], table[:, 1]
+    if (len(table) < 3 or np.any(np.diff(axial) >= 0) or radius[0] != 0 or radius[-1] != 0
+            or np.any(radius[1:-1] <= 0)):
+        raise MorphologyError(
+            f"{params.body_profile}: axial_m must decrease strictly from head to tail, with"
+            " radius_m 0 at the first and last rows and > 0 between")
+    scale = params.body_length_m / (axial[0] - axial[-1])
+    axial, radius = axial * scale, radius * scale
+    nseg = params.body_segments
+    theta = 2 * np.pi * np.arange(nseg) / nseg
+    vertices = [np.array([axial[0], 0.0, 0.0])]
+    for x, r in zip(axial[1:-1], radius[1:-1]):
+        for t in theta:
+            vertices.append(np.array([x, r * np.cos(t), r * np.sin(t)]))
+    vertices.append(np.array([axial[-1], 0.0, 0.0]))
+    vertices = np.array(vertices)
+    nring = len(axial) - 2
+    head, tail = 0, len(vertices) - 1
+
+    def index(ring: int, seg: int) -> int:
+        return 1 + ring * nseg + seg % nseg
+
+    faces = []
+    for seg in range(nseg):
+        faces.append((head, index(0, seg), index(0, seg + 1)))
+        for ring in range(nring - 1):
+            a, b = index(ring, seg), index(ring, seg + 1)
+            c, d = index(ring + 1, seg), index(ring + 1, seg + 1)
+            faces.append((a, c, d))
+            faces.append((a, d, b))
+        faces.append((tail, index(nring - 1, seg + 1), index(nring - 1, seg)))
+    return vertices, np.array(faces, dtype=np.int32)

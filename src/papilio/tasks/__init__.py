@@ -1,0 +1,1 @@
+"""What a flight is for: the task registry and the fitnesses that score flights."""

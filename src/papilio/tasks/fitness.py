@@ -1,0 +1,282 @@
+"""Fitnesses H maximised by the optimisers: Ooe et al.'s eq. 5, and cruise.
+
+Eq. 5 (``literal``, ``corrected``):
+
+    H = sum over steps t of h(t),   h = x             if |y| <= 0.05 m
+                                     h = |1 - y| x     if |y| <= 0.5 m
+
+x: forward distance travelled from the start at step t, m; y: altitude
+relative to the start, m. A flight ends when |y| > 0.5 m; a numerical failure
+scores minus infinity. Read literally, |1 - y| exceeds 1 for y < 0, so sinking
+up to 0.5 m scores more than level flight; the ``corrected`` variant uses
+(1 - |y|) x, the likely intent. H is kept on the paper's scale, one term per
+paper step of 1/1.2e-4 s, whatever dt the run uses: each step's term is
+weighted by dt / (1/1.2e-4 s).
+
+Cruise (``cruise``, Cruise): level flight at a target speed for little power,
+
+    H = (T_level / T_run) / (1 + ((u - u_target) / u_tol)^2) / (1 + p / p_scale)
+
+T_level: time the flight spends within the altitude tolerance of its start, s;
+T_run: the configured flight time, s; u: mean forward speed, the final x over
+the time flown, m/s; p: mean positive mechanical power of the wing servos per
+kg of the butterfly's mass, W/kg. H is in [0, 1], deterministic; a numerical
+failure scores minus infinity, and the flight still ends only at |y| > 0.5 m.
+With a course tolerance, a step counts as level only if the flight is also
+within that distance of its straight course (|lateral| <= tol), the gust task's
+"hold course and altitude".
+
+Waypoints (``waypoints``, Waypoints): a course of K points passed in order
+(papilio.flight.course),
+
+    H = k + (1 - d / l, within [0, 1]) for k < K,   H = K + (T_run - t_K) / T_run for k = K
+
+k: points passed; d: the closest approach to the next point, l: the length of
+the leg to it (from the point before, or the start); t_K: when the last point
+was passed, s. H is in [0, K + 1]: each point counts one, getting closer to the
+next counts up to one more, and finishing sooner a fraction more.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from papilio.flight import course as course_
+from papilio.flight.params import FlightParams, NUMERICAL
+from papilio.flight.record import FlightRecord
+
+PAPER_DT_S = 1e-4 / 1.2
+"""The paper's time step, s: the unit of H's sum."""
+VARIANTS = ("literal", "corrected")
+FITNESSES = (*VARIANTS, "cruise", "waypoints")
+"""Every fitness by name (config ``optimize.fitness``)."""
+
+
+class FitnessError(ValueError):
+    """An unknown fitness or a bad cruise parameter; the message names it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Eq5:
+    """Per-step terms of H (a papilio.flight.flights.StepScore)."""
+
+    needs_power: ClassVar[bool] = False
+    """Eq. 5 needs no servo work (Flights.run(power=False))."""
+    variant: str = "literal"
+    """'literal' (as printed, the default when reproducing) or 'corrected'."""
+    dt_s: float = PAPER_DT_S
+    """The run's time step, s."""
+    level_band_m: float = 0.05
+    """|y| up to which h = x, m. Source: Ooe et al."""
+    altitude_limit_m: float = 0.5
+    """|y| beyond which a flight ends (and scores no more), m. Source: Ooe et al."""
+
+    def __post_init__(self):
+        if self.variant not in VARIANTS:
+            raise FitnessError(f"unknown fitness {self.variant!r}; choose one of:"
+                               f" {', '.join(VARIANTS)}")
+
+    @classmethod
+    def of_flight(cls, params: FlightParams, variant: str) -> "Eq5":
+        """Eq. 5 for flights run with params (their dt and altitude band)."""
+        return cls(variant, params.dt_s, altitude_limit_m=params.altitude_limit_m)
+
+    def __call__(self, forward_m: np.ndarray, altitude_m: np.ndarray) -> np.ndarray:
+        x, y = forward_m, altitude_m
+        if self.variant == "literal":
+            factor = np.abs(1.0 - y)
+        else:
+            factor = 1.0 - np.abs(y)
+        h = np.where(np.abs(y) <= self.level_band_m, x, factor * x)
+        h = np.where(np.abs(y) <= self.altitude_limit_m, h, 0.0)
+        return h * (self.dt_s / PAPER_DT_S)
+
+    def flight_fitness(self, record: FlightRecord) -> np.ndarray:
+        """(n,) H of each flight of a record run with this score; -inf on failure."""
+        return flight_fitness(record)
+
+
+def flight_fitness(record: FlightRecord, h: np.ndarray | None = None) -> np.ndarray:
+    """(n,) H of each flight, -inf where it failed numerically: h, or by default
+    the record's score (the H of a record run with an Eq5 score)."""
+    failed = np.array([t == NUMERICAL for t in record.terminated])
+    return np.where(failed, -np.inf, record.score if h is None else h)
+
+
+@dataclasses.dataclass(frozen=True)
+class CruiseParams:
+    """The cruise fitness's targets (config section ``[cruise]``)."""
+
+    target_speed_m_s: float = 1.5
+    """Forward speed to fly at, m/s. Assumption: inside the 1-3 m/s of butterflies'
+    cruise (Dudley 1990: above 1 m/s in an insectary)."""
+    altitude_tolerance_m: float = 0.05
+    """|altitude - start| up to which a step counts as level, m. Source: the level
+    band of Ooe et al.'s eq. 5."""
+    speed_tolerance_m_s: float = 0.5
+    """Speed error at which the speed factor is 1/2, m/s. Assumption."""
+    course_tolerance_m: float = 0.0
+    """|y - start|, the distance from the straight course along x, up to which a
+    step counts as level too, m; 0: not checked (the cruise task's). Assumption:
+    the gust task's 0.1 m, the radius of a waypoint."""
+    power_scale_w_kg: float = 20.0
+    """Mean positive servo power per kg at which the power factor is 1/2, W/kg
+    (the power's weight: lower weighs it more). Source: about Dudley 1991's
+    20.2 W/kg for butterflies with no elastic storage (12.5 W/kg with perfect)."""
+
+    def validate(self) -> None:
+        value = self.course_tolerance_m
+        if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)
+                                           and value >= 0):
+            raise FitnessError("cruise.course_tolerance_m must be a finite number >= 0 (0: not"
+                               f" checked), got {value!r}")
+        for name, high in (("target_speed_m_s", 100.0), ("altitude_tolerance_m", math.inf),
+                           ("speed_tolerance_m_s", math.inf), ("power_scale_w_kg", math.inf)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)
+                    and 0 < value < high):
+                bound = f" and < {high:g}" if math.isfinite(high) else ""
+                raise FitnessError(f"cruise.{name} must be a finite number > 0{bound},"
+                                   f" got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Cruise:
+    """The cruise fitness (module docstring): per-step time within the altitude
+    tolerance (a papilio.flight.flights.StepScore, summed into record.score), combined with
+    the flight's speed and servo work by flight_fitness()."""
+
+    needs_power: ClassVar[bool] = True
+    """Cruise needs the servos' work (Flights.run(power=True))."""
+    params: CruiseParams
+    duration_s: float
+    """The configured flight time T_run, s."""
+    dt_s: float
+    """The run's time step, s."""
+    mass_kg: float
+    """The butterfly's mass, kg (the power is per kg of it)."""
+
+    def __post_init__(self):
+        self.params.validate()
+
+    @property
+    def needs_lateral(self) -> bool:
+        """Whether the per-step terms need the flight's distance from its course."""
+        return self.params.course_tolerance_m > 0
+
+    def __call__(self, forward_m: np.ndarray, altitude_m: np.ndarray,
+                 lateral_m: np.ndarray | None = None) -> np.ndarray:
+        """(m, k) seconds of each step spent within the altitude tolerance (and,
+        with a course tolerance, within it of the course: lateral_m, (m, k))."""
+        level = np.abs(altitude_m) <= self.params.altitude_tolerance_m
+        if self.needs_lateral:
+            level &= np.abs(lateral_m) <= self.params.course_tolerance_m
+        return np.where(level, self.dt_s, 0.0)
+
+    def factors(self, record: FlightRecord) -> dict[str, np.ndarray]:
+        """The terms of H for each flight, (n,) each: level_time_s, level_fraction,
+        mean_forward_speed_m_s, speed_factor, mean_positive_power_w_kg,
+        mean_net_power_w_kg, power_factor."""
+        if record.positive_work_j is None:
+            raise FitnessError("the cruise fitness needs the servos' work: run the flights"
+                               " with power=True")
+        p = self.params
+        flown = record.sim_time_s
+        with np.errstate(invalid="ignore", divide="ignore"):
+            speed = np.where(flown > 0, record.final_com_m[:, 0] / flown, 0.0)
+            per_kg = np.where(flown > 0, 1.0 / (self.mass_kg * flown), 0.0)
+        positive, net = record.positive_work_j * per_kg, record.net_work_j * per_kg
+        return {
+            "level_time_s": record.score,
+            "level_fraction": record.score / self.duration_s,
+            "mean_forward_speed_m_s": speed,
+            "speed_factor": 1.0 / (1.0 + ((speed - p.target_speed_m_s)
+                                          / p.speed_tolerance_m_s) ** 2),
+            "mean_positive_power_w_kg": positive,
+            "mean_net_power_w_kg": net,
+            "power_factor": 1.0 / (1.0 + positive / p.power_scale_w_kg),
+        }
+
+    def figures(self, record: FlightRecord, flight: int = 0) -> dict[str, float]:
+        """factors() of one flight, JSON-ready."""
+        return {name: float(value[flight]) for name, value in self.factors(record).items()}
+
+    def flight_fitness(self, record: FlightRecord) -> np.ndarray:
+        """(n,) H of each flight of a record run with this score and power=True;
+        -inf on failure."""
+        terms = self.factors(record)
+        return flight_fitness(record, terms["level_fraction"] * terms["speed_factor"]
+                              * terms["power_factor"])
+
+
+@dataclasses.dataclass(frozen=True)
+class Waypoints:
+    """The waypoints fitness (module docstring), from a record's course progress."""
+
+    needs_power: ClassVar[bool] = False
+    needs_lateral: ClassVar[bool] = False
+    course: course_.Course
+    duration_s: float
+    """The configured flight time T_run, s."""
+
+    def __call__(self, forward_m: np.ndarray, altitude_m: np.ndarray,
+                 lateral_m: np.ndarray | None = None) -> np.ndarray:
+        """No per-step terms: H comes from the course's progress."""
+        return np.zeros_like(forward_m)
+
+    def factors(self, record: FlightRecord) -> dict[str, np.ndarray]:
+        """passed (n,), closest_m (n,), reached_s (n, K) of each flight."""
+        if record.course_reached_s is None:
+            raise FitnessError("the waypoints fitness needs flights flown with a course")
+        reached = record.course_reached_s
+        return {"passed": np.isfinite(reached).sum(axis=1), "closest_m": record.course_closest_m,
+                "reached_s": reached}
+
+    def flight_fitness(self, record: FlightRecord) -> np.ndarray:
+        """(n,) H of each flight; -inf on failure."""
+        terms = self.factors(record)
+        passed, count = terms["passed"], len(self.course.targets_m)
+        if record.course_points_m is not None:  # each flight's own course
+            legs = course_.legs(record.course_points_m)
+        else:
+            legs = np.broadcast_to(self.course.legs_m(), (len(passed), count))
+        leg = legs[np.arange(len(passed)), np.minimum(passed, count - 1)]
+        with np.errstate(invalid="ignore"):
+            closer = np.clip(1.0 - terms["closest_m"] / leg, 0.0, 1.0)
+        last = terms["reached_s"][:, -1]
+        sooner = np.where(passed == count, (self.duration_s - last) / self.duration_s, 0.0)
+        return flight_fitness(record, passed + np.where(passed < count, closer, 0.0) + sooner)
+
+    def figures(self, record: FlightRecord, flight: int = 0) -> dict:
+        """factors() of one flight, JSON-ready (NaN reach times as None)."""
+        terms = self.factors(record)
+        return {"passed": int(terms["passed"][flight]),
+                "points": len(self.course.targets_m),
+                "closest_to_next_m": (None if not np.isfinite(terms["closest_m"][flight])
+                                      else float(terms["closest_m"][flight])),
+                "reached_s": [None if math.isnan(t) else float(t)
+                              for t in terms["reached_s"][flight]]}
+
+
+def check(name: str) -> None:
+    """Raise FitnessError unless name is one of FITNESSES."""
+    if name not in FITNESSES:
+        raise FitnessError(f"unknown fitness {name!r}; choose one of: {', '.join(FITNESSES)}")
+
+
+def make(name: str, flight: FlightParams, cruise: CruiseParams,
+         mass_kg: float, course: course_.Course | None = None) -> Eq5 | Cruise | Waypoints:
+    """The fitness called name for flights run with flight's parameters
+    (cruise and mass_kg serve the cruise fitness, course the waypoints one)."""
+    check(name)
+    if name == "waypoints":
+        if course is None:
+            raise FitnessError("the waypoints fitness needs a course: task.targets_m")
+        return Waypoints(course, flight.duration_s)
+    if name == "cruise":
+        return Cruise(cruise, flight.duration_s, flight.dt_s, mass_kg)
+    return Eq5.of_flight(flight, name)

@@ -12,8 +12,8 @@ import os
 import pathlib
 import sys
 
-_LIBRARY_NAME = {"darwin": "libpapilio_aero.dylib", "win32": "papilio_aero.dll"}.get(
-        sys.platform, "libpapilio_aero.so")
+_LIBRARY_NAME = {"darwin": "libpapilio_plugins.dylib", "win32": "papilio_plugins.dll"}.get(
+        sys.platform, "libpapilio_plugins.so")
 
 _library = None
 
@@ -47,7 +47,7 @@ def library() -> ctypes.CDLL:
                 " 'pip install .' so that it is built")
     lib = ctypes.CDLL(str(path))
     try:
-        lib.papilio_aero_header_version.restype = ctypes.c_int
+        lib.papilio_header_version.restype = ctypes.c_int
         lib.papilio_aero_ncol.restype = ctypes.c_int
         lib.papilio_aero_npanel.restype = ctypes.c_int
         lib.papilio_aero_npanel.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
@@ -60,6 +60,15 @@ def library() -> ctypes.CDLL:
         lib.papilio_drive_curve.argtypes = [
                 ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_void_p]
         lib.papilio_drive_weights_offset.restype = ctypes.c_int
+        lib.papilio_drive_state_slots.restype = ctypes.c_int
+        lib.papilio_drive_state_slot.restype = ctypes.c_char_p
+        lib.papilio_drive_state_slot.argtypes = [
+                ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int)]
+        lib.papilio_drive_status_name.restype = ctypes.c_char_p
+        lib.papilio_drive_status_name.argtypes = [ctypes.c_int]
+        for function in (lib.papilio_aero_attribute, lib.papilio_drive_attribute):
+            function.restype = ctypes.c_char_p
+            function.argtypes = [ctypes.c_int]
         lib.papilio_aero_wind.restype = ctypes.c_int
         lib.papilio_aero_wind.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
                                           ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p]
@@ -75,12 +84,43 @@ def library() -> ctypes.CDLL:
 
 def check_version(runtime_version: int) -> None:
     """Raise if the plugin was compiled against another MuJoCo than the running one."""
-    built = library().papilio_aero_header_version()
+    built = library().papilio_header_version()
     if built != runtime_version:
         raise ImportError(
                 f"papilio.aero was compiled against MuJoCo {built} but MuJoCo"
                 f" {runtime_version} is running: reinstall papilio (pip install"
                 " --force-reinstall --no-deps papilio) to rebuild it")
+
+
+def drive_state_slots() -> dict[str, tuple[int, int]]:
+    """The named slots of a papilio.drive instance's plugin_state, as the
+    compiled plugin lays them out: name -> (offset, size)."""
+    lib, offset, size = library(), ctypes.c_int(), ctypes.c_int()
+    slots = {}
+    for i in range(lib.papilio_drive_state_slots()):
+        name = lib.papilio_drive_state_slot(i, ctypes.byref(offset), ctypes.byref(size))
+        slots[name.decode()] = (offset.value, size.value)
+    return slots
+
+
+def drive_status_names() -> tuple[str, ...]:
+    """The names of papilio.drive's status codes 0, 1, ... (plugin_state slot "status")."""
+    lib, names = library(), []
+    while (name := lib.papilio_drive_status_name(len(names))) is not None:
+        names.append(name.decode())
+    return tuple(names)
+
+
+def attributes(plugin: str) -> tuple[str, ...]:
+    """The config attributes that the compiled plugin ("papilio.aero" or
+    "papilio.drive") declares to MuJoCo."""
+    lib = library()
+    function = {"papilio.aero": lib.papilio_aero_attribute,
+                "papilio.drive": lib.papilio_drive_attribute}[plugin]
+    names = []
+    while (name := function(len(names))) is not None:
+        names.append(name.decode())
+    return tuple(names)
 
 
 def load_plugin() -> None:

@@ -1,6 +1,6 @@
 // The air's velocity in time and space (wind.h says what each part is).
 
-#include "wind.h"
+#include "aero/wind.h"
 
 #include <math.h>
 

@@ -21,8 +21,8 @@
 //               (papilio.wind repeats them in Python bit for bit)
 //   shear       the log law of the surface layer,
 //                 U(z) = U_ref ln(z / z0) / ln(z_ref / z0) for z > z0, else 0.
-#ifndef PAPILIO_WIND_H_
-#define PAPILIO_WIND_H_
+#ifndef PAPILIO_AERO_WIND_H_
+#define PAPILIO_AERO_WIND_H_
 
 #include <stdint.h>
 
@@ -56,4 +56,4 @@ void wind_velocity(const Wind* wind, double t, const double pos[3], double out[3
 // shear): its velocity is then wind->uniform.
 int wind_is_uniform(const Wind* wind);
 
-#endif  // PAPILIO_WIND_H_
+#endif  // PAPILIO_AERO_WIND_H_

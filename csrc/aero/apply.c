@@ -52,9 +52,9 @@ void body_air(const mjData* d, const Aero* aero, const mjtNum* origin, double ai
 // turn (NULL: none) turns the body's pose about its origin first: the midpoint
 // pose (Aero.back) is the step's turned back by half a step of body_vel.
 const double* geom_velocity(const mjData* d, int g, const mjtNum* origin,
-                                   const mjtNum body_vel[6], const double air[3],
-                                   const double* turn, double v_geom[3], double w_geom[3],
-                                   double arm[3], double turned[9]) {
+                            const mjtNum body_vel[6], const double air[3],
+                            const double* turn, double v_geom[3], double w_geom[3],
+                            double arm[3], double turned[9]) {
   const double* xmat = d->geom_xmat + 9 * g;
   const double* R = xmat;
   const double* gpos = d->geom_xpos + 3 * g;
@@ -84,8 +84,8 @@ const double* geom_velocity(const mjData* d, int g, const mjtNum* origin,
 // dof j that moves b. cdof is MuJoCo's motion subspace of each dof, rotation
 // first, with its linear part at the subtree com of b's root (subtree_com).
 void add_body_wrench(const mjModel* m, const mjData* d, int b,
-                            const double force[3], const double torque[3],
-                            const double point[3], mjtNum* qfrc) {
+                     const double force[3], const double torque[3],
+                     const double point[3], mjtNum* qfrc) {
   const mjtNum* com = d->subtree_com + 3 * m->body_rootid[b];
   double offset[3], shift[3], wrench[6];
   for (int j = 0; j < 3; j++) offset[j] = point[j] - com[j];

@@ -166,7 +166,9 @@ static int read_course(const mjModel* m, int instance, Drive* drive) {
   const char* text = mj_getPluginConfig(m, instance, "targets");
   drive->ntarget = 0;
   drive->target_radius = 0.1;
-  if (config_exact(m, instance, DRIVE_PLUGIN, "target_radius", &drive->target_radius, 1, 0)) return -1;
+  if (config_exact(m, instance, DRIVE_PLUGIN, "target_radius", &drive->target_radius, 1, 0)) {
+    return -1;
+  }
   if (!(drive->target_radius > 0)) {
     mju_warning(DRIVE_PLUGIN ": config 'target_radius' must be > 0 m");
     return -1;

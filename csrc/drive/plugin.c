@@ -88,8 +88,8 @@ static void drive_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_dat
     config_numbers(m, instance, DRIVE_PLUGIN, "weights", plugin_state + STATE_WEIGHTS, nweight);
   }
   if (ntarget) {
-    config_numbers(m, instance, DRIVE_PLUGIN, "targets", plugin_state + STATE_WEIGHTS + nweight + ntarget,
-                  3 * ntarget);
+    config_numbers(m, instance, DRIVE_PLUGIN, "targets",
+                   plugin_state + STATE_WEIGHTS + nweight + ntarget, 3 * ntarget);
   }
   const char* network = mj_getPluginConfig(m, instance, "network");
   if (network && strcmp(network, "external") == 0 && nweight == NEXTERNAL) {

@@ -42,6 +42,23 @@ def test_the_weights_offset_is_the_one_python_reads():
     assert _native.library().papilio_drive_weights_offset() == drive.WEIGHTS
 
 
+def test_python_reads_the_state_layout_and_the_statuses_from_the_compiled_plugin():
+    slots = _native.drive_state_slots()
+    assert drive.STATE_SLOTS == slots
+    # the named slots tile plugin_state up to the weights, in order
+    ends = [offset + size for offset, size in slots.values()]
+    assert [offset for offset, _ in slots.values()] == [0] + ends[:-1]
+    assert ends[-1] == drive.WEIGHTS
+    for name, (offset, size) in slots.items():
+        expected = offset if size == 1 else slice(offset, offset + size)
+        assert getattr(drive, name.upper()) == expected, name
+    names = _native.drive_status_names()
+    assert names == ("flying", "left_band", "non_finite", "too_fast", "complete")
+    assert [(member.name, member.value) for member in drive.Status] == [
+            (name.upper(), code) for code, name in enumerate(names)]
+    assert set(drive.STATUS_REASONS) == set(drive.Status)
+
+
 @pytest.mark.parametrize("keyframes", ["flapping_ooe2009.csv", "flapping_swallowtail.csv"])
 def test_flapping_commands_have_the_python_paths_bits(butterfly, keyframes):
     curve = flapping.FlappingCurve.from_csv(keyframes, 10.0)

@@ -1,6 +1,6 @@
 """The Python face of the ``papilio.drive`` plugin: the wing drive and network in C.
 
-``papilio.drive`` (``csrc/drive_plugin.c``) sets the butterfly's four servo
+``papilio.drive`` (``csrc/drive/``) sets the butterfly's four servo
 commands at every step from the flapping curve and the feathering network, and
 keeps the flight's end and sums in ``plugin_state``, so that a model with it
 flaps and flies with its network in MuJoCo's viewer, in ``mujoco.rollout`` or
@@ -18,6 +18,7 @@ rounding (1e-12 rad).
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from typing import TYPE_CHECKING
 
@@ -36,25 +37,39 @@ INSTANCE = "drive"
 START_KEY = "start"
 """The keyframe of a flight's start in a standalone model."""
 
-# plugin_state offsets (csrc/drive_plugin.c, STATE_*)
-STATUS, STEPS, SCORE, POSITIVE_WORK, NET_WORK = 0, 1, 2, 3, 4
-COM0 = slice(5, 8)
-FINAL_COM = slice(8, 11)
-FINAL_PITCH = 11
-FEATHER = slice(12, 14)
+STATE_SLOTS = _native.drive_state_slots()
+"""The named slots of the instance's plugin_state, name -> (offset, size), as the
+compiled plugin lays them out (csrc/drive/plugin.c, kStateSlots)."""
+
+
+def _slot(name: str) -> int | slice:
+    offset, size = STATE_SLOTS[name]
+    return offset if size == 1 else slice(offset, offset + size)
+
+
+# plugin_state offsets (an index, or a slice for a slot of several numbers)
+STATUS, STEPS, SCORE, POSITIVE_WORK, NET_WORK = (
+        _slot(name) for name in ("status", "steps", "score", "positive_work", "net_work"))
+COM0, FINAL_COM, FINAL_PITCH = _slot("com0"), _slot("final_com"), _slot("final_pitch")
+FEATHER = _slot("feather")
 """Feathering commands, left and right."""
-AMPLITUDE, OFFSET = slice(14, 18), slice(18, 22)
+AMPLITUDE, OFFSET = _slot("amplitude"), _slot("offset")
 """Amplitude factors and offsets: left from, to; right from, to."""
-LAST_CONTROL, LAST_STEP, STARTED = 22, 23, 24
-NEXT_TARGET, CLOSEST = 25, 26
+LAST_CONTROL, LAST_STEP, STARTED = _slot("last_control"), _slot("last_step"), _slot("started")
+NEXT_TARGET, CLOSEST = _slot("next_target"), _slot("closest")
 """A course's next point, and the closest approach to it, m."""
-WEIGHTS = 27
+WEIGHTS = _native.library().papilio_drive_weights_offset()
 """Where the network's weights start in the instance's plugin_state (a course's
 pass times, then its points, follow them)."""
-STATUS_REASONS = {0: (simulation.TIME, ""), 1: (simulation.ALTITUDE, ""),
-                  2: (simulation.NUMERICAL, "non-finite state"),
-                  3: (simulation.NUMERICAL, "body speed above {speed} m/s"),
-                  4: (simulation.COMPLETE, "")}
+Status = enum.IntEnum("Status", [(name.upper(), code) for code, name in
+                                 enumerate(_native.drive_status_names())])
+"""The values of plugin_state's STATUS: FLYING, LEFT_BAND, NON_FINITE, TOO_FAST,
+COMPLETE (the compiled plugin's names)."""
+STATUS_REASONS = {Status.FLYING: (simulation.TIME, ""),
+                  Status.LEFT_BAND: (simulation.ALTITUDE, ""),
+                  Status.NON_FINITE: (simulation.NUMERICAL, "non-finite state"),
+                  Status.TOO_FAST: (simulation.NUMERICAL, "body speed above {speed} m/s"),
+                  Status.COMPLETE: (simulation.COMPLETE, "")}
 """Termination reason and failure text of each status value (the Python path's)."""
 FITNESS_NAMES = ("none", *fitness.FITNESSES)
 _NO_LIMIT = 1e300

@@ -262,7 +262,8 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         else:
             progress = self._course_progress()
             reward = progress - self._progress
-            complete = status == 4  # the bonus of the waypoints fitness, from the pass time
+            # the bonus of the waypoints fitness, from the pass time
+            complete = status == drive.Status.COMPLETE
             last = state[:, drive.WEIGHTS + len(ACTIONS) + self.ntarget - 1]
             reward = reward + np.where(
                 complete, (rc.flight.duration_s - last) / rc.flight.duration_s, 0.0)

@@ -1,6 +1,6 @@
 """The Python face of the ``papilio.aero`` plugin: its parameters and its panels.
 
-The force itself is computed in C (``csrc/aero_plugin.c``) inside MuJoCo's
+The force itself is computed in C (``csrc/aero/``) inside MuJoCo's
 step; this module configures it and reads back, for a given state, the force
 on every panel. ``papilio.aero_reference`` holds an independent numpy version
 of the same formula, for tests and for the naive baseline of the benchmark.
@@ -18,7 +18,7 @@ from papilio import _native, wind
 
 PLUGIN_NAME = "papilio.aero"
 MODELS = ("eq1", "quasisteady")
-"""The plugin's force models (config key ``model``; see csrc/aero_plugin.c)."""
+"""The plugin's force models (config key ``model``; see csrc/aero/README.md)."""
 POSES = ("step", "midpoint")
 """The poses that the air meets (config key ``pose``; AeroParams.pose)."""
 DICKINSON_1999_LIFT = (0.225, 1.58, 2.13, 7.20)

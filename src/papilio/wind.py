@@ -1,7 +1,7 @@
 """The air's motion in time and space: gusts, turbulence and wind shear.
 
 papilio.aero computes the air's velocity at each body, at each step, in C
-(``csrc/wind.c``); this module holds its parameters (the config sections
+(``csrc/aero/wind.c``); this module holds its parameters (the config sections
 ``[gust]``, ``[turbulence]`` and ``[shear]``; the uniform wind is
 ``aero.wind_m_s``), writes them as the plugin's config, and is the plugin's
 numpy twin (``velocity``), against which the tests hold it. The parts add up:
@@ -40,7 +40,7 @@ import numpy as np
 GUSTS = ("none", "1-cos", "sharp-edged")
 """The gust shapes (``gust.kind``)."""
 K_MIN = 1e-2
-"""Lowest wavenumber of the turbulence's modes, times L (csrc/wind.h)."""
+"""Lowest wavenumber of the turbulence's modes, times L (csrc/aero/wind.h)."""
 K_MAX = 1e3
 """Highest wavenumber of the modes, times L: the modes miss 0.17 % of the
 energy above it, and none to speak of below K_MIN."""
@@ -166,7 +166,7 @@ class ShearParams:
 
 
 def _splitmix64(state: int) -> tuple[int, int]:
-    """(new state, draw): splitmix64 (Steele, Lea & Flood 2014), as csrc/wind.c."""
+    """(new state, draw): splitmix64 (Steele, Lea & Flood 2014), as csrc/aero/wind.c."""
     mask = (1 << 64) - 1
     state = (state + 0x9E3779B97F4A7C15) & mask
     z = state
@@ -184,7 +184,7 @@ def dryden_energy(k_rad_m: np.ndarray, sigma_m_s: float, length_m: float) -> np.
 
 def modes(params: TurbulenceParams) -> np.ndarray:
     """(modes, 7) the turbulence's Fourier modes: k d (rad/m), q s (m/s), phi
-    (rad), drawn as csrc/wind.c draws them (the same operations, in Python's
+    (rad), drawn as csrc/aero/wind.c draws them (the same operations, in Python's
     libm-backed math, so the same bits)."""
     state = params.seed
     span = math.log(K_MAX / K_MIN)

@@ -43,7 +43,7 @@ from papilio.compiled import drive
 from papilio.config import schema as config, fast
 from papilio.config import factory
 from papilio.control import controllers
-from papilio.experiments import evaluation
+from papilio.experiments import evaluation, executors
 from papilio.flight.flights import Flights
 from papilio.flight.record import DISCARD
 from papilio.physics import engine_timer, flapping, model
@@ -198,11 +198,11 @@ def cmaes_generation(run_config: config.RunConfig, particles: int) -> tuple[floa
     optimizer = optimizers.make("cmaes", run_config.controller.nweight, dataclasses.replace(
         run_config.search, particles=particles), seed=0)
     toml = config.dumps(run_config)
-    executor = evaluation.LocalExecutor(nthread=0)
+    executor = executors.LocalExecutor(nthread=0)
     weights = optimizer.ask()
     evaluation.compiled_for(toml, run_config.optimize.fitness, 0)  # built outside the timing
     start = time.perf_counter()
-    result = executor.evaluate(toml, weights, run_config.optimize.fitness)
+    result = evaluation.evaluate(executor, toml, weights, run_config.optimize.fitness)
     return time.perf_counter() - start, int(result.steps.sum())
 
 

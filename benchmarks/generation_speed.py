@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from papilio.config import schema as config
-from papilio.experiments import evaluation
+from papilio.experiments import evaluation, executors
 
 try:
     from flight_speed import cpu_name
@@ -31,10 +31,10 @@ except ImportError:  # run from elsewhere
 
 def time_generation(run_config: config.RunConfig, weights: np.ndarray) -> tuple[float, int]:
     toml = config.dumps(run_config)
-    executor = evaluation.LocalExecutor(nthread=0)
+    executor = executors.LocalExecutor(nthread=0)
     evaluation.flights_for(toml, 0)  # build the model outside the timing
     start = time.perf_counter()
-    result = executor.evaluate(toml, weights, "literal")
+    result = evaluation.evaluate(executor, toml, weights, "literal")
     return time.perf_counter() - start, int(result.steps.sum())
 
 

@@ -12,7 +12,7 @@ import pytest
 from papilio import cli
 from papilio.config import schema as config
 from papilio.control import controllers
-from papilio.experiments import evaluation, optimization
+from papilio.experiments import executors, optimization
 from papilio.flight import kinematics
 from papilio.flight.flights import Flights
 from papilio.flight.params import FlightParams, NUMERICAL, TIME
@@ -347,7 +347,7 @@ def cruise_config(tmp_path, optimizer="pso", iterations=2):
 def test_a_cruise_optimisation_resumes_to_the_same_bits(tmp_path, optimizer):
     """Three generations straight, or one, a stop, and two more after the resume."""
     run_config = cruise_config(tmp_path, optimizer, iterations=4)
-    local = evaluation.LocalExecutor(1)
+    local = executors.LocalExecutor(1)
     optimization.optimize(run_config, tmp_path / "whole", stop_after=3, executor=local)
     optimization.optimize(run_config, tmp_path / "part", stop_after=1, executor=local)
     assert optimization.optimize(config.load(tmp_path / "part" / "config.toml"),
@@ -363,7 +363,7 @@ def test_a_cruise_optimisation_resumes_to_the_same_bits(tmp_path, optimizer):
 
 def test_a_cruise_optimisation_finishes_and_fly_replays_it(tmp_path):
     summary = optimization.optimize(cruise_config(tmp_path), tmp_path / "run",
-                                    executor=evaluation.LocalExecutor(1))
+                                    executor=executors.LocalExecutor(1))
     assert summary["experiment"] == "mlp_controller" and summary["generations"] == 2
     saved = json.loads((tmp_path / "run" / "best_weights.json").read_text())
     assert saved["controller"]["kind"] == "mlp" and saved["controller"]["hidden"] == [4]

@@ -12,7 +12,7 @@ import pytest
 
 from papilio import cli
 from papilio.config import schema as config
-from papilio.experiments import evaluation, optimization
+from papilio.experiments import executors, optimization
 from papilio.runs import folders as runs
 
 SMALL = """
@@ -71,15 +71,15 @@ def test_same_seed_same_run(tmp_path):
 def test_resume_after_a_stop_ends_as_an_uninterrupted_run(tmp_path):
     run_config = config.load(small_config(tmp_path))
     whole = optimization.optimize(run_config, tmp_path / "whole",
-                                  executor=evaluation.LocalExecutor(1))
+                                  executor=executors.LocalExecutor(1))
     assert optimization.optimize(run_config, tmp_path / "part", stop_after=2,
-                                 executor=evaluation.LocalExecutor(1)) is None
+                                 executor=executors.LocalExecutor(1)) is None
     # an interruption while appending the next generation leaves half a line
     with open(tmp_path / "part" / "generations.jsonl", "a") as log:
         log.write('{"generation": 2, "posi')
     resumed = optimization.optimize(config.load(tmp_path / "part" / "config.toml"),
                                     tmp_path / "part", resume=True,
-                                    executor=evaluation.LocalExecutor(1))
+                                    executor=executors.LocalExecutor(1))
     assert resumed["final_best_H"] == whole["final_best_H"]
     assert lines(tmp_path / "part" / "generations.jsonl") == lines(tmp_path / "whole" /
                                                                    "generations.jsonl")
@@ -134,7 +134,7 @@ def test_fly_replays_the_best_weights(tmp_path):
 def test_damaged_run_folder_is_not_resumed(tmp_path, capsys, damage, message):
     run_config = config.load(small_config(tmp_path))
     optimization.optimize(run_config, tmp_path / "run", stop_after=2,
-                          executor=evaluation.LocalExecutor(1))
+                          executor=executors.LocalExecutor(1))
     damage(tmp_path / "run")
     before = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir()}
     assert cli.main(["optimize", "--resume", str(tmp_path / "run"), "--quiet"]) == 2
@@ -145,7 +145,7 @@ def test_damaged_run_folder_is_not_resumed(tmp_path, capsys, damage, message):
 def test_checkpoint_from_another_version_is_refused(tmp_path, capsys):
     run_config = config.load(small_config(tmp_path))
     optimization.optimize(run_config, tmp_path / "run", stop_after=1,
-                          executor=evaluation.LocalExecutor(1))
+                          executor=executors.LocalExecutor(1))
     path = tmp_path / "run" / "checkpoint.json"
     checkpoint = json.loads(path.read_text())
     checkpoint["papilio_version"] = "0.0.1"
@@ -184,7 +184,7 @@ def test_weights_of_the_wrong_length_are_refused(tmp_path, capsys):
 def test_run_stopped_before_its_first_generation_starts_again(tmp_path):
     run_config = config.load(small_config(tmp_path, iterations=2))
     assert optimization.optimize(run_config, tmp_path / "run", stop_after=0,
-                                 executor=evaluation.LocalExecutor(1)) is None
+                                 executor=executors.LocalExecutor(1)) is None
     assert not (tmp_path / "run" / "checkpoint.json").exists()
     assert cli.main(["optimize", "--resume", str(tmp_path / "run"), "--quiet"]) == 0
     assert len(lines(tmp_path / "run" / "generations.jsonl")) == 2
@@ -222,7 +222,7 @@ def test_a_started_run_stopped_before_its_first_generation_keeps_its_start(tmp_p
     run_config = config.load(small_config(tmp_path, iterations=1))
     start = np.full(run_config.controller.nweight, 5.0)  # far from a fresh swarm's [-1, 1]
     assert optimization.optimize(run_config, tmp_path / "run", stop_after=0, start=start,
-                                 executor=evaluation.LocalExecutor(1)) is None
+                                 executor=executors.LocalExecutor(1)) is None
     assert not (tmp_path / "run" / "checkpoint.json").exists()
     assert cli.main(["optimize", "--resume", str(tmp_path / "run"), "--quiet"]) == 0
     flown = np.array(json.loads(lines(tmp_path / "run" / "generations.jsonl")[0])["positions"])

@@ -8,7 +8,7 @@ import ray
 
 from papilio import cli
 from papilio.config import schema as config
-from papilio.experiments import evaluation
+from papilio.experiments import evaluation, executors
 
 
 @pytest.fixture(scope="module")
@@ -25,8 +25,8 @@ def test_generation_on_ray_matches_local(local_ray, tmp_path):
     path.write_text("[flight]\nduration_s = 0.1\n")
     toml = config.dumps(config.load(path))
     weights = np.random.default_rng(4).uniform(-1, 1, (5, 25))
-    local = evaluation.LocalExecutor(1).evaluate(toml, weights, "literal")
-    remote = evaluation.RayExecutor(tasks=3).evaluate(toml, weights, "literal")
+    local = evaluation.evaluate(executors.LocalExecutor(1), toml, weights, "literal")
+    remote = evaluation.evaluate(executors.RayExecutor(tasks=3), toml, weights, "literal")
     np.testing.assert_array_equal(remote.fitness, local.fitness)
     np.testing.assert_array_equal(remote.final_x_m, local.final_x_m)
     assert remote.terminated == local.terminated

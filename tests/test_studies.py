@@ -158,8 +158,8 @@ def test_a_mirrored_waypoints_network_flies_the_gust_course(tmp_path):
 def test_every_study_config_loads(path):
     # a study's config (or sweep spec) that no longer fits papilio fails here
     if "[sweep]" in path.read_text():
-        from papilio.experiments import sweep
-        sweep.load_spec(path)
+        from papilio.experiments import sweep_spec
+        sweep_spec.load_spec(path)
     else:
         config.load(path)
 

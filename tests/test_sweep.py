@@ -19,7 +19,7 @@ import pytest
 from papilio import cli
 from papilio.config import schema as config
 from papilio.config import factory
-from papilio.experiments import sweep
+from papilio.experiments import sweep, sweep_flight, sweep_results, sweep_spec
 from papilio.flight.flights import Flights
 from papilio.flight.record import DISCARD
 from papilio.outputs import plots
@@ -68,7 +68,7 @@ def test_grid_end_to_end(tmp_path):
                                                sweep.TIMING, sweep.SUMMARY, sweep.PLOT}
     assert (out / sweep.SPEC).read_text() == spec.read_text()
     table = rows(out / sweep.RESULTS)
-    assert list(table[0]) == sweep.columns(sweep.load_spec(spec))
+    assert list(table[0]) == sweep_results.columns(sweep_spec.load_spec(spec))
     assert [(r["index"], r["butterfly.hinge_pos_m[0]"], r["flapping.frequency_hz"])
             for r in table] == [("0", "-0.003", "8.0"), ("1", "-0.003", "12.0"),
                                 ("2", "0.0", "8.0"), ("3", "0.0", "12.0")]
@@ -94,7 +94,7 @@ def test_invalid_points_are_recorded_and_the_sweep_goes_on(tmp_path):
 "flapping.frequency_hz" = {values = [10.0, -1.0]}
 """)
     out = tmp_path / "sweep"
-    summary = sweep.run(sweep.load_spec(spec), out, processes=2)
+    summary = sweep.run(sweep_spec.load_spec(spec), out, processes=2)
     assert (summary["ok"], summary["errors"]) == (1, 3)
     table = rows(out / sweep.RESULTS)
     assert [r["status"] for r in table] == ["ok", "error", "error", "error"]
@@ -104,7 +104,7 @@ def test_invalid_points_are_recorded_and_the_sweep_goes_on(tmp_path):
         "frequency_hz"] == -1.0
     # downstroke 0.375 is the default curve, written at full precision
     keyframes = json.loads(table[0]["config"])["flapping"]["keyframes"]
-    assert keyframes.startswith(str(out / sweep.KEYFRAMES))
+    assert keyframes.startswith(str(out / sweep_spec.KEYFRAMES))
     curve = flapping.FlappingCurve.from_csv(keyframes, 10.0)
     phase, angle = flapping.stroke_keyframes(0.375, math.radians(-75), math.radians(90))
     np.testing.assert_allclose(curve.phase, phase, rtol=0, atol=1e-15)
@@ -151,7 +151,7 @@ def test_bad_spec_is_refused_with_nothing_written(tmp_path, capsys, text, messag
 
 def test_random_points_are_seeded(tmp_path):
     def points(seed):
-        spec = sweep.parse_spec({
+        spec = sweep_spec.parse_spec({
             "sweep": {"mode": "random", "samples": 50, "seed": seed},
             "axes": {"flight.initial_pitch_deg": {"low": -20.0, "high": 20.0},
                      "butterfly.wing_rings": {"low": 1, "high": 3},
@@ -170,13 +170,13 @@ def test_random_points_are_seeded(tmp_path):
 def whole(tmp_path_factory):
     """RESUMED swept without a stop: its results.csv."""
     tmp_path = tmp_path_factory.mktemp("whole")
-    sweep.run(sweep.load_spec(write_spec(tmp_path, RESUMED)), tmp_path / "sweep", processes=2)
+    sweep.run(sweep_spec.load_spec(write_spec(tmp_path, RESUMED)), tmp_path / "sweep", processes=2)
     return (tmp_path / "sweep" / sweep.RESULTS).read_text()
 
 
 def test_resume_after_a_stop_and_a_half_written_line(tmp_path, whole):
     out = tmp_path / "sweep"
-    spec = sweep.load_spec(write_spec(tmp_path, RESUMED))
+    spec = sweep_spec.load_spec(write_spec(tmp_path, RESUMED))
     assert sweep.run(spec, out, processes=2, stop_after=3) is None
     assert not (out / sweep.RESULTS).exists()
     with open(out / sweep.LOG, "a") as log:
@@ -262,7 +262,7 @@ def test_ray_executor_matches_local(tmp_path, tmp_path_factory):
 def test_readme_spec_is_a_valid_spec(tmp_path):
     text = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
     section = text[text.index("## Sweeps"):text.index("## Python")]
-    spec = sweep.parse_spec(tomllib.loads(re.findall(r"```toml\n(.*?)```", section, re.S)[0]))
+    spec = sweep_spec.parse_spec(tomllib.loads(re.findall(r"```toml\n(.*?)```", section, re.S)[0]))
     assert (spec.mode, spec.size, spec.metric) == ("grid", 16, "sim_time_s")
     assert spec.points(tmp_path)[13].values == (0.0, 0.375)
 
@@ -272,10 +272,10 @@ def test_a_point_flies_the_configured_network_and_fitness():
              "optimize": {"fitness": "cruise"},
              "controller": {"kind": "mlp", "hidden": [4]}}
     weights = np.random.default_rng(3).normal(size=config.from_dict(table).controller.nweight)
-    record = sweep.fly_point(sweep.Point(index=0, values=(), table=table), weights)
+    record = sweep_flight.fly_point(sweep_spec.Point(index=0, values=(), table=table), weights)
     assert record["status"] == "ok", record["error"]
     assert 0 <= record["H"] <= 1
-    plain = sweep.fly_point(sweep.Point(index=0, values=(), table={
+    plain = sweep_flight.fly_point(sweep_spec.Point(index=0, values=(), table={
         "flight": {"duration_s": 0.2, "dt_s": 1e-4}}))
     assert record["final_x_m"] != plain["final_x_m"]  # the network flew it
 

@@ -11,7 +11,7 @@ from papilio.compiled import drive
 from papilio.config import schema as config, fast, presets
 from papilio.config import factory
 from papilio.control import controllers, networks, optimizers
-from papilio.experiments import evaluation, fly as experiments, optimization, sweep
+from papilio.experiments import executors, fly as experiments, optimization, sweep, sweep_spec
 from papilio.flight import course, trajectory
 from papilio.flight.params import SimulationError
 from papilio.outputs import gltf, video, viewer
@@ -22,8 +22,8 @@ from papilio.tasks import fitness, registry as tasks
 _ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
            flapping.FlappingError, aero.AeroError, model.ModelError, SimulationError,
            optimization.OptimizationError, optimizers.OptimizerError, drive.DriveError,
-           evaluation.ExecutorError, replay.ReplayError, video.VideoError, viewer.ViewerError,
-           gltf.GltfError, trajectory.TrajectoryError, sweep.SweepError, tasks.TaskError,
+           executors.ExecutorError, replay.ReplayError, video.VideoError, viewer.ViewerError,
+           gltf.GltfError, trajectory.TrajectoryError, sweep_spec.SweepError, tasks.TaskError,
            course.CourseError, OSError)
 
 
@@ -207,7 +207,7 @@ def _optimize(args: argparse.Namespace) -> int:
     start = None
     if args.start:  # the weights of a run folder or shipped network, for this network
         start = optimization.load_weights(networks.resolve(args.start), run_config.controller)
-    executor = evaluation.make(args.executor, nthread=args.threads, address=args.address)
+    executor = executors.make(args.executor, nthread=args.threads, address=args.address)
     bar = None
     if not args.quiet:
         from tqdm import tqdm
@@ -245,14 +245,14 @@ def _sweep(args: argparse.Namespace) -> int:
     options = {"executor": args.executor, "processes": args.processes, "address": args.address}
     if args.resume:
         if args.spec or args.out or args.weights:
-            raise sweep.SweepError("--resume continues a sweep with its own sweep.toml (and"
+            raise sweep_spec.SweepError("--resume continues a sweep with its own sweep.toml (and"
                                    " network): give no SPEC, --out or --weights")
         out = args.resume
     elif args.spec is None:
-        raise sweep.SweepError("give a sweep spec (TOML), or --resume DIR")
+        raise sweep_spec.SweepError("give a sweep spec (TOML), or --resume DIR")
     else:
-        spec = sweep.load_spec(args.spec)
-        weights = (optimization.load_weights(args.weights, sweep.network(spec))
+        spec = sweep_spec.load_spec(args.spec)
+        weights = (optimization.load_weights(args.weights, sweep_spec.network(spec))
                    if args.weights else None)
         out = args.out or pathlib.Path("runs/sweep")
     bar = None
@@ -425,7 +425,7 @@ def parser() -> argparse.ArgumentParser:
     opt.add_argument("--seed", type=_count, help="random seed (default 0)")
     opt.add_argument("--particles", type=_count, help="swarm size (default 20)")
     opt.add_argument("--iterations", type=_count, help="generations (default 100)")
-    opt.add_argument("--executor", choices=evaluation.EXECUTORS, default="local",
+    opt.add_argument("--executor", choices=executors.EXECUTORS, default="local",
                      help="local (one Batch over this machine's cores) or ray")
     opt.add_argument("--address", help="Ray cluster address, with --executor ray")
     opt.add_argument("--threads", type=_count, default=0,
@@ -441,7 +441,7 @@ def parser() -> argparse.ArgumentParser:
                         help="sweep folder to write (default runs/sweep)")
     sweeps.add_argument("--resume", type=pathlib.Path, metavar="DIR",
                         help="continue an interrupted sweep: fly the points its log lacks")
-    sweeps.add_argument("--executor", choices=sweep.EXECUTORS, default="local",
+    sweeps.add_argument("--executor", choices=executors.EXECUTORS, default="local",
                         help="local (worker processes) or ray (one task per point)")
     sweeps.add_argument("--address", help="Ray cluster address, with --executor ray")
     sweeps.add_argument("--processes", type=_count, default=0,

@@ -10,7 +10,7 @@ from papilio.cli import flights, outputs, training
 from papilio.compiled import drive
 from papilio.config import schema as config
 from papilio.control import optimizers
-from papilio.experiments import evaluation, optimization, sweep
+from papilio.experiments import executors, optimization, sweep_spec
 from papilio.flight import course, trajectory
 from papilio.flight.params import SimulationError
 from papilio.outputs import gltf, video, viewer
@@ -22,8 +22,8 @@ from papilio.tasks import registry as tasks
 ERRORS = (config.ConfigError, runs.RunFolderError, morphology.MorphologyError,
           flapping.FlappingError, aero.AeroError, model.ModelError, SimulationError,
           optimization.OptimizationError, optimizers.OptimizerError, drive.DriveError,
-          evaluation.ExecutorError, replay.ReplayError, video.VideoError, viewer.ViewerError,
-          gltf.GltfError, trajectory.TrajectoryError, sweep.SweepError, tasks.TaskError,
+          executors.ExecutorError, replay.ReplayError, video.VideoError, viewer.ViewerError,
+          gltf.GltfError, trajectory.TrajectoryError, sweep_spec.SweepError, tasks.TaskError,
           course.CourseError, OSError)
 """The errors that reach the user as one message (their text says what to do)."""
 

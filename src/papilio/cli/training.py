@@ -11,7 +11,7 @@ import sys
 from papilio.cli import options
 from papilio.config import schema as config
 from papilio.control import controllers, networks, optimizers
-from papilio.experiments import evaluation, optimization, sweep
+from papilio.experiments import executors, optimization, sweep, sweep_spec
 from papilio.runs import folders as runs
 from papilio.tasks import fitness
 
@@ -41,7 +41,7 @@ def run_optimize(args: argparse.Namespace) -> int:
     start = None
     if args.start:  # the weights of a run folder or shipped network, for this network
         start = optimization.load_weights(networks.resolve(args.start), run_config.controller)
-    executor = evaluation.make(args.executor, nthread=args.threads, address=args.address)
+    executor = executors.make(args.executor, nthread=args.threads, address=args.address)
     bar = None
     if not args.quiet:
         from tqdm import tqdm
@@ -79,14 +79,14 @@ def run_sweep(args: argparse.Namespace) -> int:
     options = {"executor": args.executor, "processes": args.processes, "address": args.address}
     if args.resume:
         if args.spec or args.out or args.weights:
-            raise sweep.SweepError("--resume continues a sweep with its own sweep.toml (and"
+            raise sweep_spec.SweepError("--resume continues a sweep with its own sweep.toml (and"
                                    " network): give no SPEC, --out or --weights")
         out = args.resume
     elif args.spec is None:
-        raise sweep.SweepError("give a sweep spec (TOML), or --resume DIR")
+        raise sweep_spec.SweepError("give a sweep spec (TOML), or --resume DIR")
     else:
-        spec = sweep.load_spec(args.spec)
-        weights = (optimization.load_weights(args.weights, sweep.network(spec))
+        spec = sweep_spec.load_spec(args.spec)
+        weights = (optimization.load_weights(args.weights, sweep_spec.network(spec))
                    if args.weights else None)
         out = args.out or pathlib.Path("runs/sweep")
     bar = None
@@ -148,7 +148,7 @@ def add_optimize(commands: "argparse._SubParsersAction") -> None:
     opt.add_argument("--seed", type=options.count, help="random seed (default 0)")
     opt.add_argument("--particles", type=options.count, help="swarm size (default 20)")
     opt.add_argument("--iterations", type=options.count, help="generations (default 100)")
-    opt.add_argument("--executor", choices=evaluation.EXECUTORS, default="local",
+    opt.add_argument("--executor", choices=executors.EXECUTORS, default="local",
                      help="local (one Batch over this machine's cores) or ray")
     opt.add_argument("--address", help="Ray cluster address, with --executor ray")
     opt.add_argument("--threads", type=options.count, default=0,
@@ -168,7 +168,7 @@ def add_sweep(commands: "argparse._SubParsersAction") -> None:
                         help="sweep folder to write (default runs/sweep)")
     sweeps.add_argument("--resume", type=pathlib.Path, metavar="DIR",
                         help="continue an interrupted sweep: fly the points its log lacks")
-    sweeps.add_argument("--executor", choices=sweep.EXECUTORS, default="local",
+    sweeps.add_argument("--executor", choices=executors.EXECUTORS, default="local",
                         help="local (worker processes) or ray (one task per point)")
     sweeps.add_argument("--address", help="Ray cluster address, with --executor ray")
     sweeps.add_argument("--processes", type=options.count, default=0,

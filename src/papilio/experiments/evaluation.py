@@ -1,16 +1,16 @@
 """Evaluating a generation: every weight vector flies once, on one machine or many.
 
-``LocalExecutor`` runs a generation as one mujoco.batch.Batch over the
-machine's cores; ``RayExecutor`` splits it into chunks of particles, each a
-Batch on a Ray worker. A flight depends only on its weights, so both give the
-same bits for the same generation.
+``evaluate`` runs a generation on an executor (papilio.experiments.executors):
+the local one flies it as one mujoco.batch.Batch over the machine's cores; the
+Ray one splits it into chunks of particles, each a Batch on a Ray worker. A
+flight depends only on its weights, so both give the same bits for the same
+generation.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Any
 
 import numpy as np
 
@@ -18,13 +18,10 @@ from papilio.compiled import drive
 from papilio.config import schema as config
 from papilio.config import factory
 from papilio.control import controllers
+from papilio.experiments import executors
 from papilio.flight.flights import Flights
 from papilio.flight.record import DISCARD, FlightRecord, SampleSink
 from papilio.tasks import fitness
-
-
-class ExecutorError(ValueError):
-    """An executor cannot be made; the message says what is missing."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,69 +132,16 @@ def evaluate_chunk(config_toml: str, weights: np.ndarray, variant: str,
                       terminated=list(record.terminated[::per]))
 
 
-class LocalExecutor:
-    """A generation as one Batch on this machine's cores."""
-
-    name = "local"
-
-    def __init__(self, nthread: int = 0):
-        self.nthread = nthread
-
-    def evaluate(self, config_toml: str, weights: np.ndarray, variant: str) -> Evaluation:
-        return evaluate_chunk(config_toml, weights, variant, self.nthread)
-
-    def close(self) -> None:
-        pass
-
-
-class RayExecutor:
-    """A generation split over a Ray cluster: chunks of particles, a Batch each.
-
-    Args:
-      address: the cluster to join ('auto', 'ray://host:10001', ...); None
-        uses the Ray instance this process already started, or starts a local one.
-      tasks: how many chunks to split a generation into (default: the
-        cluster's CPUs / cpus_per_task, at most one particle per chunk).
-      cpus_per_task: CPUs (Batch threads) of each chunk.
-    """
-
-    name = "ray"
-
-    def __init__(self, address: str | None = None, tasks: int | None = None,
-                 cpus_per_task: int = 1):
-        try:
-            import ray
-        except ImportError:
-            raise ExecutorError("the ray executor needs Ray: pip install 'papilio[ray]'") from None
-        self._ray = ray
-        self._started = not ray.is_initialized()
-        if self._started:
-            ray.init(address=address, log_to_driver=False)
-        self.cpus_per_task = cpus_per_task
-        if tasks is None:
-            tasks = max(1, int(ray.cluster_resources().get("CPU", 1)) // cpus_per_task)
-        self.tasks = tasks
-        self._remote = ray.remote(num_cpus=cpus_per_task)(evaluate_chunk)
-
-    def evaluate(self, config_toml: str, weights: np.ndarray, variant: str) -> Evaluation:
-        chunks = [c for c in np.array_split(weights, min(self.tasks, len(weights))) if len(c)]
-        futures = [self._remote.remote(config_toml, chunk, variant, self.cpus_per_task)
-                   for chunk in chunks]
-        return Evaluation.concatenate(self._ray.get(futures))
-
-    def close(self) -> None:
-        """Leave the Ray instance this executor started; keep one it joined."""
-        if self._started:
-            self._ray.shutdown()
-
-
-EXECUTORS = ("local", "ray")
-
-
-def make(name: str, nthread: int = 0, address: str | None = None, **options: Any):
-    """An executor by name: 'local' or 'ray'."""
-    if name == "local":
-        return LocalExecutor(nthread)
-    if name == "ray":
-        return RayExecutor(address=address, **options)
-    raise ExecutorError(f"unknown executor {name!r}; choose one of: {', '.join(EXECUTORS)}")
+def evaluate(executor: executors.Executor, config_toml: str, weights: np.ndarray,
+             variant: str) -> Evaluation:
+    """Evaluate a generation (weight vectors, rows) on an executor: split into
+    executor.tasks chunks of particles (at most one particle per chunk), each a
+    Batch of executor.threads threads."""
+    if executor.tasks == 1:
+        chunks = [weights]
+    else:
+        chunks = [c for c in np.array_split(weights, min(executor.tasks, len(weights)))
+                  if len(c)]
+    parts = executor.map(evaluate_chunk, [(config_toml, chunk, variant, executor.threads)
+                                          for chunk in chunks])
+    return parts[0] if len(parts) == 1 else Evaluation.concatenate(parts)

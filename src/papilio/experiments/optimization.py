@@ -28,7 +28,7 @@ import numpy as np
 import papilio
 from papilio.config import schema as config
 from papilio.control import controllers, networks, optimizers
-from papilio.experiments import evaluation
+from papilio.experiments import evaluation, executors
 from papilio.flight import analysis, trajectory
 from papilio.outputs import plots
 from papilio.runs import folders as runs
@@ -107,7 +107,8 @@ def optimize(run_config: config.RunConfig, out: pathlib.Path, resume: bool = Fal
     Args:
       run_config: the configuration ([optimize] and [search] included). On
         resume, that of the run folder.
-      executor: a LocalExecutor (default) or RayExecutor.
+      executor: an executor (executors.make; default: the local one, one Batch
+        over this machine's cores).
       progress: called as progress(generation, generations, record) after each.
       stop_after: stop (as an interruption would) after this many generations
         in this call; None runs to the end.
@@ -125,7 +126,7 @@ def optimize(run_config: config.RunConfig, out: pathlib.Path, resume: bool = Fal
 def _optimize(run_config: config.RunConfig, out: pathlib.Path, resume: bool, executor,
               progress: Callable[[int, int, dict], None] | None, stop_after: int | None,
               start_weights: np.ndarray | None) -> dict | None:
-    executor = executor or evaluation.LocalExecutor()
+    executor = executor or executors.LocalExecutor()
     config_toml = config.dumps(run_config)
     search, settings = run_config.search, run_config.optimize
     start = time.perf_counter()
@@ -178,7 +179,7 @@ def _optimize(run_config: config.RunConfig, out: pathlib.Path, resume: bool, exe
         if stop_after is not None and done_now >= stop_after:
             return None
         weights = optimizer.ask()
-        result = executor.evaluate(config_toml, weights, settings.fitness)
+        result = evaluation.evaluate(executor, config_toml, weights, settings.fitness)
         record = optimizer.tell(result.fitness)
         record["steps"] = result.steps.tolist()
         record["final_x_m"] = result.final_x_m.tolist()

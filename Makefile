@@ -1,12 +1,14 @@
 # papilio: two commands on a fresh machine (Python >= 3.11, a C compiler, CMake, Node.js).
 #   make demo  - offscreen GL if missing, .venv with papilio's runtime dependencies only,
 #                experiment 1 into runs/demo
-#   make test  - offscreen GL and Chromium if missing, .venv with the test extras, the tests
+#   make test  - offscreen GL and Chromium if missing, .venv with the test extras, the docs
+#                built strictly, the tests
+#   make docs  - the documentation site (mkdocs.yml, docs/) built strictly into site/
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test bench install install-gym install-test os-gl os-test clean viewer
+.PHONY: demo test docs bench install install-gym install-test os-gl os-test clean viewer
 # a step that fails leaves no target behind, so the next make runs it again
 .DELETE_ON_ERROR:
 
@@ -29,7 +31,7 @@ install: $(BIN)/python
 install-gym: $(BIN)/python
 	$(BIN)/python -m pip install --quiet ".[gym]"
 
-# the test extras: pytest, Ray, gymnasium
+# the test extras: pytest, Ray, gymnasium, and the docs' tools (mkdocs, mkdocstrings)
 install-test: $(BIN)/python
 	$(BIN)/python -m pip install --quiet ".[dev]"
 
@@ -65,7 +67,12 @@ web/node_modules: web/package.json web/package-lock.json
 viewer: web/node_modules
 	cd web && node build.mjs
 
+# the site: a broken link or reference fails the build
+docs: install-test
+	$(BIN)/mkdocs build --strict
+
 test: os-test install-test $(BLENDER_VENV)/bpy-installed web/node_modules
+	$(BIN)/mkdocs build --strict
 	$(BIN)/python -m pytest -q
 
 bench: os-gl install-gym
@@ -75,4 +82,4 @@ bench: os-gl install-gym
 	$(BIN)/python benchmarks/env_speed.py
 
 clean:
-	rm -rf build runs .pytest_cache
+	rm -rf build runs site .pytest_cache

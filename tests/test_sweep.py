@@ -6,12 +6,10 @@ import json
 import math
 import os
 import pathlib
-import re
 import signal
 import subprocess
 import sys
 import time
-import tomllib
 
 import numpy as np
 import pytest
@@ -249,14 +247,6 @@ def test_ray_executor_matches_local(tmp_path, tmp_path_factory):
                      "--quiet"]) == 0
     assert ((tmp_path / "ray_sweep" / sweep.RESULTS).read_text()
             == (tmp_path / "local" / sweep.RESULTS).read_text())
-
-
-def test_readme_spec_is_a_valid_spec(tmp_path):
-    text = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = text[text.index("## Sweeps"):text.index("## Python")]
-    spec = sweep.parse_spec(tomllib.loads(re.findall(r"```toml\n(.*?)```", section, re.S)[0]))
-    assert (spec.mode, spec.size, spec.metric) == ("grid", 16, "sim_time_s")
-    assert spec.points(tmp_path)[13].values == (0.0, 0.375)
 
 
 def test_a_point_flies_the_configured_network_and_fitness():

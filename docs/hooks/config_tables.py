@@ -25,10 +25,7 @@ UNITS = (("_kg_m3", "kg/m³"), ("_w_kg", "W/kg"), ("_m_s", "m/s"), ("_rad_s", "r
 
 
 def _schema():
-    try:
-        return importlib.import_module("papilio.config.schema")
-    except ModuleNotFoundError:  # the layout before papilio.config became a package
-        return importlib.import_module("papilio.config")
+    return importlib.import_module("papilio.config.schema")
 
 
 def unit(key: str) -> str:
@@ -51,7 +48,10 @@ def _value(value) -> str:
 
 
 def sections() -> dict[str, dict[str, object]]:
-    """Every section's keys with their defaults, as a run's config.toml writes them."""
+    """Every section's keys with their defaults, as a run's config.toml writes them.
+
+    schema.sections() where the schema has it; until then the section names of its key
+    declarations (_SECTIONS) and the TOML form of the default RunConfig (to_dict)."""
     schema = _schema()
     if hasattr(schema, "sections"):
         return schema.sections()

@@ -18,7 +18,7 @@ markdown_extensions:
   - pymdownx.superfences
   - pymdownx.highlight
 hooks:
-  - docs/hooks/config_tables.py
+  - docs/hooks/tables.py
 plugins:
   - search
   - mkdocstrings:

@@ -1,4 +1,4 @@
-"""mkdocs hook: tables generated from papilio's own declarations at build time.
+"""mkdocs hook: tables generated at build time from papilio's own declarations.
 
 - ``<!-- config-tables -->`` becomes one table per config section (key, unit, default of the
   ``ooe2009`` preset, value of the ``swallowtail`` preset where it differs), read from
@@ -6,6 +6,8 @@
   them, each default from the section's parameter dataclass.
 - ``<!-- subpackage-table -->`` becomes the table of papilio's subpackages and the first line
   of each one's docstring.
+- ``<!-- drive-state-table -->`` becomes the table of the papilio.drive plugin's plugin_state
+  slots and its status codes, as the installed library lays them out.
 
 The installed package is imported, so the tables follow the code.
 """
@@ -89,9 +91,21 @@ def subpackage_table() -> str:
     return "\n".join(out) + "\n"
 
 
+def drive_state_table() -> str:
+    drive = importlib.import_module("papilio.compiled.drive")
+    out = ["| slot | offset | size |", "|---|---|---|"]
+    for name, (offset, size) in sorted(drive.STATE_SLOTS.items(), key=lambda item: item[1]):
+        out.append(f"| `{name}` | {offset} | {size} |")
+    out.append(f"| the network's weights (`WEIGHTS`) | {drive.WEIGHTS} | as the network takes |")
+    statuses = ", ".join(f"{status.value} `{status.name.lower()}`" for status in drive.Status)
+    return "\n".join(out) + f"\n\nThe `status` slot's values: {statuses}.\n"
+
+
 def on_page_markdown(markdown: str, page, config, files) -> str:
     if "<!-- config-tables -->" in markdown:
         markdown = markdown.replace("<!-- config-tables -->", config_tables())
     if "<!-- subpackage-table -->" in markdown:
         markdown = markdown.replace("<!-- subpackage-table -->", subpackage_table())
+    if "<!-- drive-state-table -->" in markdown:
+        markdown = markdown.replace("<!-- drive-state-table -->", drive_state_table())
     return markdown

@@ -13,7 +13,7 @@ and compared with the servo-driven flight at a quarter of the paper's step:
 
 and the servo with its command shifted by a quarter to a whole step. Prints
 each's vertical force error as a share of the weight, and the servo's largest
-angle and rate errors against the curve (README "Fast mode"):
+angle and rate errors against the curve (docs/guides/fast-mode.md):
 
     .venv/bin/python studies/held_force_kinematics.py
 """

@@ -6,7 +6,7 @@ training conditions, at 6, 4, 3, 2 and 1 paper steps, each with the corrections 
 (papilio.config.fast: the midpoint pose, the momentum hold) and without them, the run's servos
 throughout, and prints the mean H of each. A network whose H falls between two steps, or
 with the corrections off, flies at the edge of a cliff that the step or the corrections
-decide (README "Fast mode"):
+decide (docs/guides/fast-mode.md):
 
     .venv/bin/python studies/step_cliff.py RUN_DIR [RUN_DIR ...] [--json FILE]
 """

@@ -1,4 +1,4 @@
-"""The README's figures of the tasks: a waypoint flight seen from above, and the
+"""The figures of the tasks guide (docs/guides/tasks.md): a waypoint flight seen from above, and the
 gust flights' altitude and sideways deviation against time.
 
     .venv/bin/python studies/tasks/figures.py --course RUN_DIR --gust RUN_DIR [RUN_DIR ...]

@@ -69,7 +69,7 @@ def add_fast_option(parser: argparse.ArgumentParser) -> None:
                         help=f"fast mode: dt {fast.FAST_DT_S:.3g} s ({fast.FAST_MULTIPLE}x the"
                              f" paper's) with {fast.FAST_SERVO_RAD_S:g} rad/s servos and, for"
                              " optimize, the compiled drive; its errors stay within the bounds of"
-                             " papilio.config.fast (README, 'Fast mode')")
+                             " papilio.config.fast (docs/guides/fast-mode.md)")
 
 
 def run_config_of(args: argparse.Namespace) -> config.RunConfig:
@@ -111,7 +111,7 @@ def warn_of_fast_mode_limits(args: argparse.Namespace, run_config: config.RunCon
     """Where --fast runs a controller that reshapes the stroke without a rate limit."""
     if getattr(args, "fast", False) and fast.unlimited_stroke(run_config):
         print("papilio: warning: the controller reshapes the stroke with no rate limit, and"
-              " the fast mode's error bounds do not hold for that (README, 'Fast mode'):"
+              " the fast mode's error bounds do not hold for that (docs/guides/fast-mode.md):"
               " set [flight] stroke_amplitude_rate_per_s and stroke_offset_rate_deg_s,"
               " e.g. 10 and 400", file=sys.stderr)
 

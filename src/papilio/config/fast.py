@@ -20,7 +20,7 @@ holds the fast mode to them):
     chord);
   - the shipped cruise network's fitness H within 5 %.
 
-The two corrections (measured on 2026-12-20, README "Fast mode"):
+The two corrections (measured on 2026-12-20, docs/guides/fast-mode.md):
 
   - pose "midpoint": Euler's velocity is the mean over the last step, so the
     air meets each body turned back by half a step of its angular velocity.
@@ -55,7 +55,7 @@ measured kept at least 96 % at the earlier three- and four-paper-step fast
 modes. At six paper steps with the corrections, the robust run keeps 101 % and
 one of three single-start runs 99 %, but the two others keep 55 % and 58 %:
 their networks lose their flight between three paper steps and two, or without
-the corrections at any step (studies/step_cliff.py, README "Fast mode"). Check a
+the corrections at any step (studies/step_cliff.py, docs/guides/fast-mode.md). Check a
 network at a smaller step before trusting it: a 10 s flight is chaotic, and an
 optimiser finds flights at the edge of cliffs.
 

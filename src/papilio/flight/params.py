@@ -51,7 +51,7 @@ class FlightParams:
     first command reshapes the stroke within one control step (on the
     swallowtail, amplitude 1.6 from the curve's 1 moves the target 30 deg in
     1 ms), and the flight's track then depends on the time step up to 66 times
-    more than an unmodulated flight's (README, "Fast mode"). Assumption for
+    more than an unmodulated flight's (docs/guides/fast-mode.md). Assumption for
     studies: 10 /s, the whole 0.6-1.6 range in one 10 Hz wingbeat."""
     stroke_offset_rate_rad_s: float = math.inf
     """The same for the flapping offset, rad/s (config: stroke_offset_rate_deg_s).

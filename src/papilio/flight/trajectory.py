@@ -1,6 +1,6 @@
 """trajectory.npz: one flight's samples as numpy arrays, written while it flies.
 
-The arrays (README, "trajectory.npz") are appended a block of samples at a time
+The arrays (docs/guides/flying.md, "trajectory.npz") are appended a block of samples at a time
 to raw files beside the destination, and assembled into the .npz (a zip of .npy
 members, deflated, as ``numpy.savez_compressed`` writes it) when the flight is
 over, so a flight of any length is stored in memory that does not depend on its

@@ -4,7 +4,7 @@ MuJoCo calls ``mjcb_time`` twice for each stage of every step (position,
 velocity, actuation, acceleration, integration, ...) to fill
 ``MjData.timer``, its profiler. MuJoCo alone leaves it unset; the ``mujoco``
 Python package installs one at import, a ``clock_gettime`` per call. On the
-shared 2-core Xeon of the README's benchmark those calls were 14.6 % of a
+shared 2-core Xeon of the engine-timer notebook entry (docs/notebook) those calls were 14.6 % of a
 fast-mode step in ``perf`` (2026-12-15), and ``mujoco.rollout`` of the
 butterfly without papilio's air took 1.41-1.66 times as long with the timer as
 without it (benchmarks/compiled_speed.py).

@@ -109,7 +109,7 @@ class TaskParams:
     training_courses, over every course from every start. 0: the start alone.
     A flight or a replay flies the start alone. For a network that must keep
     its H when the numerics change: a single flight's H may hang on one
-    trajectory, which any change tips (README, 'Fast mode')."""
+    trajectory, which any change tips (docs/guides/fast-mode.md)."""
     start_seed: int = 0
     """The seed of those starts."""
     start_spread_m_s: float = 0.1

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from papilio.config import schema as config
-from papilio.control import controllers
+from papilio.control import controllers, signals
 from papilio.experiments import optimization
 from papilio.physics import aero, flapping, model
 from papilio.runs import folders as runs
@@ -60,7 +60,7 @@ def tow(run_config: config.RunConfig, weights: np.ndarray, pitch_rad: float, spe
     for step in range(nstep):
         time = step * dt
         if step % control_steps == 0:
-            observation = controllers.Observation(
+            observation = signals.Observation(
                 time_s=time, flight=np.arange(1), pitch_rad=np.array([pitch_rad]),
                 altitude_m=np.zeros(1), flap_rad=data.qpos[flap_qpos[:1]].copy(),
                 flap_state=np.array([curve.state(time)], dtype=float))

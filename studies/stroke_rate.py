@@ -27,7 +27,7 @@ import numpy as np
 
 from papilio.config import schema as config, fast
 from papilio.config import factory
-from papilio.control import controllers
+from papilio.control import signals
 from papilio.tasks import fitness
 
 PAPER_DT_S = fitness.PAPER_DT_S
@@ -45,9 +45,9 @@ class FixedStroke:
     def __init__(self, factor: float):
         self.factor = factor
 
-    def __call__(self, observation: controllers.Observation) -> controllers.Command:
+    def __call__(self, observation: signals.Observation) -> signals.Command:
         n = len(observation.flight)
-        return controllers.Command(np.zeros(n), np.full(n, self.factor), np.zeros(n))
+        return signals.Command(np.zeros(n), np.full(n, self.factor), np.zeros(n))
 
 
 def flight(dt_s: float, factor: float, amplitude_rate_per_s: float,

@@ -11,7 +11,7 @@ import pytest
 
 from papilio import cli
 from papilio.config import schema as config
-from papilio.control import controllers
+from papilio.control import controllers, signals
 from papilio.experiments import executors, optimization
 from papilio.flight import kinematics
 from papilio.flight.flights import Flights
@@ -27,7 +27,7 @@ FEATHER = (math.radians(-5), math.radians(20))
 
 
 def observation(n, rng):
-    return controllers.Observation(
+    return signals.Observation(
         time_s=0.0, flight=np.arange(n), pitch_rad=rng.uniform(-1, 1, n),
         altitude_m=rng.uniform(-0.1, 0.1, n), flap_rad=rng.uniform(-1, 1, n),
         flap_state=rng.choice([-1.0, 1.0], n), forward_velocity_m_s=rng.uniform(0, 3, n),
@@ -36,7 +36,7 @@ def observation(n, rng):
 
 def reference_outputs(params, weights, obs):
     """The documented layout and maps, written out with loops: (n_out,) of flight 0."""
-    signal = [getattr(obs, controllers.INPUTS[name].field)[0] / controllers.INPUTS[name].scale
+    signal = [getattr(obs, signals.INPUTS[name].field)[0] / signals.INPUTS[name].scale
               for name in params.inputs]
     sizes, start = params.layer_sizes, 0
     for layer, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
@@ -117,7 +117,7 @@ class Modulator:
 
     def __call__(self, observation):
         rows = observation.flight
-        return controllers.Command(np.zeros(len(rows)), self.amplitudes[rows],
+        return signals.Command(np.zeros(len(rows)), self.amplitudes[rows],
                                    self.offsets[rows])
 
 
@@ -425,7 +425,7 @@ def test_documented_defaults():
     assert net.outputs == ("feathering", "flap_offset", "flap_amplitude")
     assert np.degrees(net.flap_offset_range_rad) == pytest.approx([-20, 20])
     assert net.flap_amplitude_range == (0.7, 1.1)
-    assert {name: item.scale for name, item in controllers.INPUTS.items()} == pytest.approx({
+    assert {name: item.scale for name, item in signals.INPUTS.items()} == pytest.approx({
         "pitch": math.pi / 2, "altitude": 0.1, "flap": math.pi / 2, "flap_state": 1.0,
         "forward_velocity": 2.0, "vertical_velocity": 1.0, "pitch_rate": 30.0,
         "roll": math.pi / 2, "roll_rate": 30.0, "yaw_rate": 10.0, "target_forward": 1.0,
@@ -501,7 +501,7 @@ def test_a_task_gives_a_mirrored_network_the_shared_outputs():
                                             "targets_m": [[0.5, 0.0, 0.0]]},
                                    "controller": {"mirror": True}})
     assert run_config.controller.kind == "mlp" and run_config.controller.mirror
-    assert run_config.controller.outputs == controllers.SHARED_OUTPUTS
+    assert run_config.controller.outputs == signals.SHARED_OUTPUTS
     assert "target_left" in run_config.controller.inputs
     with pytest.raises(config.ConfigError, match="controller.mirror applies to"
                                                  " controller.kind = 'mlp'"):
@@ -538,7 +538,7 @@ class Sides:
 
     def __call__(self, observation):
         n = len(observation.flight)
-        return controllers.Command(np.tile(self.feathering, (n, 1)),
+        return signals.Command(np.tile(self.feathering, (n, 1)),
                                    np.tile(self.amplitude, (n, 1)), np.zeros((n, 2)))
 
 

@@ -14,7 +14,7 @@ from papilio import _native
 from papilio.compiled import drive
 from papilio.config import schema as config
 from papilio.config import factory
-from papilio.control import controllers, networks
+from papilio.control import controllers, networks, signals
 from papilio.experiments import evaluation
 from papilio.flight import kinematics
 from papilio.flight.flights import Flights
@@ -226,7 +226,7 @@ def test_network_outputs_match_the_controller_on_the_same_state(network):
         mujoco.mj_forward(m, data)
         altitude = flights.com(qpos)[2] - flights.com(flights.initial_qpos())[2]
         forward, vertical = flights.com_velocity_xz(qpos[None], qvel[None])
-        expected = network(controllers.Observation(
+        expected = network(signals.Observation(
             time_s=step * run_config.flight.dt_s, flight=np.array([0]),
             pitch_rad=kinematics.body_pitch(qpos[None, 3:7]), altitude_m=np.array([altitude]),
             flap_rad=qpos[None, butterfly.flap_qpos[0]],

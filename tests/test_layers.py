@@ -16,7 +16,6 @@ from __future__ import annotations
 import ast
 import pathlib
 
-import pytest
 
 PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "src" / "papilio"
 
@@ -43,10 +42,11 @@ def _part(module: str) -> str | None:
     return names[1]
 
 
-def _modules() -> dict[str, pathlib.Path]:
+def _modules(package: pathlib.Path = PACKAGE) -> dict[str, pathlib.Path]:
+    """Every module of the package by dotted name."""
     found = {}
-    for path in sorted(PACKAGE.rglob("*.py")):
-        relative = path.relative_to(PACKAGE.parent).with_suffix("")
+    for path in sorted(package.rglob("*.py")):
+        relative = path.relative_to(package.parent).with_suffix("")
         names = list(relative.parts)
         if names[-1] == "__init__":
             names.pop()
@@ -66,14 +66,16 @@ def _type_checking_lines(tree: ast.Module) -> set[int]:
     return lines
 
 
-def _imports(module: str, path: pathlib.Path) -> list[tuple[int, str, list[str]]]:
-    """(line, imported module, names taken from it) for each papilio import, TYPE_CHECKING ones left out."""
+def _imports(module: str, path: pathlib.Path, modules: dict[str, pathlib.Path]
+             ) -> list[tuple[int, str, list[str]]]:
+    """(line, imported module, names taken from it) for each papilio import, those under
+    TYPE_CHECKING left out."""
     tree = ast.parse(path.read_text(), str(path))
     exempt = _type_checking_lines(tree)
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     found = []
     for node in ast.walk(tree):
-        if node.lineno in exempt if hasattr(node, "lineno") else False:
+        if getattr(node, "lineno", None) in exempt:
             continue
         if isinstance(node, ast.Import):
             found += [(node.lineno, alias.name, []) for alias in node.names]
@@ -83,22 +85,23 @@ def _imports(module: str, path: pathlib.Path) -> list[tuple[int, str, list[str]]
                 anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
                 base = ".".join(anchor + ([base] if base else []))
             names = [alias.name for alias in node.names]
-            submodules = [f"{base}.{name}" for name in names if f"{base}.{name}" in MODULES]
+            submodules = [f"{base}.{name}" for name in names if f"{base}.{name}" in modules]
             if submodules:
                 found += [(node.lineno, sub, []) for sub in submodules]
-                names = [name for name in names if f"{base}.{name}" not in MODULES]
+                names = [name for name in names if f"{base}.{name}" not in modules]
             if names or not submodules:
                 found.append((node.lineno, base, names))
     return [item for item in found if item[1] == "papilio" or item[1].startswith("papilio.")]
 
 
-def _violations() -> list[str]:
+def _violations(modules: dict[str, pathlib.Path] = MODULES) -> list[str]:
+    """Imports that break the rule: up a layer, across to a sibling, or of private names."""
     found = []
-    for module, path in MODULES.items():
+    for module, path in modules.items():
         here = _part(module)
-        for line, imported, names in _imports(module, path):
+        for line, imported, names in _imports(module, path, modules):
             there = _part(imported)
-            where = f"{path.relative_to(PACKAGE.parent)}:{line}"
+            where = f"{module}:{line}"
             if there is not None and here is not None and there != here:
                 if there not in LEVEL or here not in LEVEL:
                     found.append(f"{where}: {module} or {imported} is in no layer")
@@ -111,23 +114,23 @@ def _violations() -> list[str]:
     return found
 
 
-def _private_attributes() -> list[str]:
+def _private_attributes(modules: dict[str, pathlib.Path] = MODULES) -> list[str]:
     """module._name where module is an imported papilio module (alias.attr access)."""
     found = []
-    for module, path in MODULES.items():
+    for module, path in modules.items():
         tree = ast.parse(path.read_text(), str(path))
         aliases = {}
         for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("papilio"):
                 for alias in node.names:
-                    if f"{node.module}.{alias.name}" in MODULES:
+                    if f"{node.module}.{alias.name}" in modules:
                         aliases[alias.asname or alias.name] = f"{node.module}.{alias.name}"
         for node in ast.walk(tree):
             if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
                     and node.value.id in aliases and node.attr.startswith("_")
                     and not node.attr.startswith("__")
                     and aliases[node.value.id] != "papilio._native"):
-                found.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno}: {module} uses "
+                found.append(f"{module}:{node.lineno}: {module} uses "
                              f"{aliases[node.value.id]}.{node.attr}")
     return found
 
@@ -150,13 +153,31 @@ def test_no_module_uses_another_modules_private_names():
     assert _private_attributes() == []
 
 
-@pytest.mark.parametrize("importer, imported, fine", [
-    ("papilio.physics.model", "papilio.flight.course", False),
-    ("papilio.physics.model", "papilio.control.controllers", False),
-    ("papilio.flight.course", "papilio.physics.model", True),
-    ("papilio.cli", "papilio.env", True),
-    ("papilio.env", "papilio.experiments.fly", False),
-])
-def test_the_rule_itself_tells_up_from_down(importer, imported, fine):
-    here, there = LEVEL[_part(importer)], LEVEL[_part(imported)]
-    assert (there < here) is fine
+def test_the_checks_find_what_breaks_the_rule(tmp_path):
+    files = {
+        "physics/model.py": "from papilio.flight import course\n",  # up a layer
+        "flight/course.py": ("from typing import TYPE_CHECKING\n"
+                             "from papilio.physics import model\n"  # down: fine
+                             "if TYPE_CHECKING:\n    from papilio.config import schema\n"),
+        "flight/kinematics.py": "def _rotate():\n    pass\n",
+        "flight/observation.py": ("from papilio.flight import kinematics\n"
+                                  "kinematics._rotate()\n"),
+        "flight/record.py": "from papilio.flight.kinematics import _rotate\n",
+        "config/schema.py": "",
+        "env.py": "from papilio.experiments import fly\n",  # a sibling
+        "experiments/fly.py": "",
+    }
+    package = tmp_path / "papilio"
+    for name, text in files.items():
+        (package / name).parent.mkdir(parents=True, exist_ok=True)
+        (package / name).write_text(text)
+    modules = _modules(package)
+    assert _violations(modules) == [
+        "papilio.env:1: papilio.env imports papilio.experiments.fly, a sibling",
+        "papilio.flight.record:1: papilio.flight.record takes private ['_rotate'] from"
+        " papilio.flight.kinematics",
+        "papilio.physics.model:1: papilio.physics.model imports papilio.flight.course,"
+        " a higher layer"]
+    assert _private_attributes(modules) == [
+        "papilio.flight.observation:2: papilio.flight.observation uses"
+        " papilio.flight.kinematics._rotate"]

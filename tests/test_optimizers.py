@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from papilio.control import controllers, optimizers
+from papilio.control import controllers, optimizers, signals
 from papilio.flight.flights import Flights
 from papilio.flight.params import ALTITUDE, FlightParams, NUMERICAL
 from papilio.flight.record import FlightRecord
@@ -88,7 +88,7 @@ def test_unknown_optimizer_is_refused():
 
 
 def observation(n=3):
-    return controllers.Observation(
+    return signals.Observation(
         time_s=0.0, flight=np.arange(n), pitch_rad=np.linspace(-0.5, 0.5, n),
         altitude_m=np.linspace(-0.2, 0.3, n), flap_rad=np.linspace(-1, 1.5, n),
         flap_state=np.array([1.0, -1.0, 1.0])[:n])
@@ -116,7 +116,7 @@ def test_network_uses_each_flights_own_weights():
     weights[2, 24] = 5.0  # flight 2 saturates high
     net = controllers.NeuralFeathering(weights, (0.0, 1.0))
     obs = observation()
-    subset = controllers.Observation(time_s=0.0, flight=np.array([0, 2]),
+    subset = signals.Observation(time_s=0.0, flight=np.array([0, 2]),
                                      pitch_rad=obs.pitch_rad[:2], altitude_m=obs.altitude_m[:2],
                                      flap_rad=obs.flap_rad[:2], flap_state=obs.flap_state[:2])
     np.testing.assert_allclose(net(subset), [0.5, (1 + np.tanh(5)) / 2])

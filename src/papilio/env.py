@@ -23,7 +23,7 @@ the joint's range around 0 rad, offset +/- 20 deg around 0, amplitude 0.6 to
 
 **Observation** ``Box(-inf, inf, (k,))``: the task's mlp inputs in the order
 of papilio.tasks.registry.TASKS[task].inputs, each divided by its scale
-(papilio.control.controllers.INPUTS): pitch and roll / (pi/2) rad, altitude / 0.1 m,
+(papilio.control.signals.INPUTS): pitch and roll / (pi/2) rad, altitude / 0.1 m,
 forward and vertical velocity / 2 and 1 m/s, pitch, roll and yaw rate / 30, 30
 and 10 rad/s, the flapping state (+1 up, -1 down), and for waypoints the next
 point's direction in the body frame (a unit vector) and its distance / 1 m.
@@ -41,6 +41,7 @@ flight time.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import gymnasium
 import mujoco
@@ -51,7 +52,7 @@ from mujoco import batch as mjbatch
 from papilio.compiled import drive
 from papilio.config import schema as config, fast
 from papilio.config import factory
-from papilio.control import controllers
+from papilio.control import signals
 from papilio.flight import course
 from papilio.flight import observation
 from papilio.physics import engine_timer
@@ -138,7 +139,7 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         self.num_envs = num_envs
         self.sim = mjbatch.Batch(self.model, nsim=num_envs, nthread=nthread)
         self.control_steps = self.flights.control_steps
-        self.inputs = [controllers.INPUTS[name] for name in tasks.TASKS[task].inputs]
+        self.inputs = [signals.INPUTS[name] for name in tasks.TASKS[task].inputs]
         low, high = rc.butterfly.feather_range_rad
         ranges = [(low, 0.0, high)] * 2 + [(rc.controller.flap_offset_range_rad[0], 0.0,
                                             rc.controller.flap_offset_range_rad[1])] * 2 + [
@@ -205,12 +206,13 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
             nxt = np.minimum(state[:, drive.NEXT_TARGET].astype(int), self.ntarget - 1)
             target = self._points()[np.arange(self.num_envs), nxt]
         seen = observation.observe(
-            self.butterfly, qpos, time_s=0.0, flights=np.arange(self.num_envs),
+            # each env keeps its own time; the network's inputs do not read time_s
+            self.butterfly, qpos, time_s=math.nan, flights=np.arange(self.num_envs),
             altitude_m=com[:, 2] - state[:, drive.COM0][:, 2],
             flap_state=self.curve.state(self._time.ravel()), qvel=qvel,
             velocity_xz=self.flights.com_velocity_xz(qpos, qvel),
             com_m=com - state[:, drive.COM0], target_m=target)
-        return controllers.input_signal(seen, self.inputs)
+        return signals.input_signal(seen, self.inputs)
 
     def _commands(self, action: np.ndarray) -> np.ndarray:
         action = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)

@@ -60,9 +60,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         summary = optimization.optimize(run_config, out, resume=bool(args.resume),
                                         executor=executor, progress=progress, start=start)
     except KeyboardInterrupt:
-        print(f"papilio: interrupted; continue with: papilio optimize --resume {out}",
-              file=sys.stderr)
-        return 130
+        return _interrupted("optimize", out)
     finally:
         if bar is not None:
             bar.close()
@@ -109,9 +107,7 @@ def run_sweep(args: argparse.Namespace) -> int:
         else:
             summary = sweep.run(spec, out, weights=weights, progress=progress, **options)
     except KeyboardInterrupt:
-        print(f"papilio: interrupted; continue with: papilio sweep --resume {out}",
-              file=sys.stderr)
-        return 130
+        return _interrupted("sweep", out)
     finally:
         if bar is not None:
             bar.close()
@@ -121,6 +117,13 @@ def run_sweep(args: argparse.Namespace) -> int:
           f" {summary['wall_s']:.1f} s" + (f" ({rate:.2f} points/s)" if rate else "")
           + f"; {sweep.RESULTS}, {sweep.PLOT} of {summary['metric']}")
     return 0
+
+
+def _interrupted(command: str, out: pathlib.Path) -> int:
+    """Ctrl-C: say how to go on from the checkpoint; exit status 130."""
+    print(f"papilio: interrupted; continue with: papilio {command} --resume {out}",
+          file=sys.stderr)
+    return 130
 
 
 def add_optimize(commands: "argparse._SubParsersAction") -> None:

@@ -27,7 +27,7 @@ from mujoco import batch as mjbatch
 import numpy as np
 
 from papilio import _native
-from papilio.control import controllers
+from papilio.control import controllers, signals
 from papilio.flight import course
 from papilio.flight.flights import Flights
 from papilio.flight.params import ALTITUDE, COMPLETE, FlightParams, NUMERICAL, TIME
@@ -136,7 +136,7 @@ def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve
     if controller.kind == "mlp":
         config["layers"] = " ".join(str(n) for n in controller.layer_sizes)
         config["inputs"] = " ".join(controller.inputs)
-        config["scales"] = _numbers([controllers.INPUTS[name].scale
+        config["scales"] = _numbers([signals.INPUTS[name].scale
                                      for name in controller.inputs])
         config["outputs"] = " ".join(controller.outputs)
         if controller.mirror:

@@ -2,7 +2,7 @@
 
 A controller sees a batch of flights at once and returns the feathering angle
 (rad, positive lifts the leading edge) of each flight's wings, one for both
-((n,)) or one per side ((n, 2): left, right), or a Command that also
+((n,)) or one per side ((n, 2): left, right), or a signals.Command that also
 modulates each flight's flapping curve (offset and amplitude, shared or per
 side). It is called once per control step. Two networks: Ooe et al.'s 4-4-1
 (``paper``, shared feathering only) and a configurable multilayer perceptron
@@ -18,77 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
-
-@dataclasses.dataclass(frozen=True)
-class Observation:
-    """What a controller sees of n flights at one control step."""
-
-    time_s: float
-    """Simulation time, s."""
-    flight: np.ndarray
-    """(n,) which flights of the batch these are (flights that ended are left out)."""
-    pitch_rad: np.ndarray
-    """(n,) body pitch, nose up positive, rad."""
-    altitude_m: np.ndarray
-    """(n,) body centre-of-mass height relative to the start, m."""
-    flap_rad: np.ndarray
-    """(n,) flapping angle of the left wing, rad (the right one mirrors it)."""
-    flap_state: np.ndarray
-    """(n,) +1 while the wings go up, -1 while they go down."""
-    flap_right_rad: np.ndarray | None = None
-    """(n,) flapping angle of the right wing, rad, as flap_rad (equal to it while
-    both wings beat alike); what a mirrored network's right-wing pass sees as flap."""
-    forward_velocity_m_s: np.ndarray | None = None
-    """(n,) body centre-of-mass velocity along x (forward), m/s; None unless the
-    controller observes velocities."""
-    vertical_velocity_m_s: np.ndarray | None = None
-    """(n,) body centre-of-mass velocity along z (up), m/s; as forward_velocity_m_s."""
-    pitch_rate_rad_s: np.ndarray | None = None
-    """(n,) body angular velocity about its own y axis, nose up positive, rad/s
-    (the pitch rate when the body does not roll); as forward_velocity_m_s."""
-    roll_rad: np.ndarray | None = None
-    """(n,) body roll (bank) about its x axis, right wing down positive, rad:
-    atan2 of the heights of the body's left (y) and up (z) axes."""
-    roll_rate_rad_s: np.ndarray | None = None
-    """(n,) body angular velocity about its own x axis, right wing down positive,
-    rad/s; as forward_velocity_m_s."""
-    yaw_rate_rad_s: np.ndarray | None = None
-    """(n,) body angular velocity about its own z axis, nose to the left
-    positive, rad/s; as forward_velocity_m_s."""
-    target_forward: np.ndarray | None = None
-    """(n,) the unit vector from the body's centre of mass to the course's next
-    point, along the body's x axis (forward); None without a course."""
-    target_left: np.ndarray | None = None
-    """(n,) the same along the body's y axis (left)."""
-    target_up: np.ndarray | None = None
-    """(n,) the same along the body's z axis (up)."""
-    target_distance_m: np.ndarray | None = None
-    """(n,) the distance to the next point, m; None without a course."""
-
-
-def input_signal(observation: Observation, inputs: list["Input"]) -> np.ndarray:
-    """(n, len(inputs)) the inputs of a network: each observed field over its scale."""
-    return np.stack([getattr(observation, item.field) / item.scale for item in inputs],
-                    axis=-1)
-
-
-@dataclasses.dataclass(frozen=True)
-class Command:
-    """A controller's output for n flights that also modulates the flapping.
-
-    Each flight's flapping target becomes q_c + a (q(t) - q_c) + d, where q(t)
-    is the flapping curve, q_c the centre of its stroke (the midpoint of its
-    range), a the amplitude factor and d the offset; the simulation keeps the
-    modulated stroke inside the flapping joint's range.
-    """
-
-    feathering_rad: np.ndarray
-    """(n,) feathering angle of both wings, or (n, 2) of the left and right one,
-    rad; clipped to the joint's range by the caller."""
-    flap_amplitude: np.ndarray
-    """(n,) or (n, 2) stroke amplitude as a factor of the curve's (1: unchanged)."""
-    flap_offset_rad: np.ndarray
-    """(n,) or (n, 2) offset added to the flapping angle, rad (0: unchanged)."""
+from papilio.control import signals
 
 
 class Controller(Protocol):
@@ -103,9 +33,9 @@ class Controller(Protocol):
     """False if the output never depends on the observations, so the
     simulation may call it once and hold its output."""
 
-    def __call__(self, observation: Observation) -> np.ndarray | Command:
+    def __call__(self, observation: signals.Observation) -> np.ndarray | signals.Command:
         """(n,) feathering angle of both wings or (n, 2) per side, rad, clipped to
-        the joint's range by the caller; or a Command (a closed-loop controller's
+        the joint's range by the caller; or a signals.Command (a closed-loop controller's
         only) that modulates the flapping too."""
         ...
 
@@ -115,7 +45,7 @@ class ZeroFeathering:
 
     closed_loop = False
 
-    def __call__(self, observation: Observation) -> np.ndarray:
+    def __call__(self, observation: signals.Observation) -> np.ndarray:
         return np.zeros_like(observation.pitch_rad)
 
 
@@ -175,7 +105,7 @@ class NeuralFeathering:
         self._output = weights[:, 20:24]
         self._output_bias = weights[:, 24]
 
-    def __call__(self, observation: Observation) -> np.ndarray:
+    def __call__(self, observation: signals.Observation) -> np.ndarray:
         rows = observation.flight if len(self.weights) > 1 else np.zeros(
             len(observation.flight), dtype=int)
         inputs = np.stack([observation.pitch_rad / self.PITCH_SCALE_RAD,
@@ -188,55 +118,6 @@ class NeuralFeathering:
         return self.low + (self.high - self.low) * 0.5 * (1.0 + np.tanh(out))
 
 
-@dataclasses.dataclass(frozen=True)
-class Input:
-    """One input of the mlp: an observation divided by its scale, to about [-1, 1]."""
-
-    field: str
-    """The Observation field."""
-    scale: float
-    """Its scale, in the field's unit. Assumption (papilio's, like the paper network's)."""
-    velocity: bool = False
-    """True for the velocities, which the simulation computes only when asked."""
-    course: bool = False
-    """True for the next waypoint's direction and distance, which need a course."""
-    lateral: bool = False
-    """True where the input changes sign in the left-right mirror image of the
-    flight (roll, its rate, the yaw rate, the target's left component)."""
-    mirrored_field: str | None = None
-    """The Observation field that the mirror image reads instead (the right
-    wing's flap angle for the left one's); None: the same field."""
-
-
-INPUTS: dict[str, Input] = {
-    "pitch": Input("pitch_rad", math.pi / 2),
-    "altitude": Input("altitude_m", 0.1),  # twice the cruise fitness's tolerance
-    "flap": Input("flap_rad", math.pi / 2, mirrored_field="flap_right_rad"),
-    "flap_state": Input("flap_state", 1.0),
-    "forward_velocity": Input("forward_velocity_m_s", 2.0, velocity=True),
-    "vertical_velocity": Input("vertical_velocity_m_s", 1.0, velocity=True),
-    "pitch_rate": Input("pitch_rate_rad_s", 30.0, velocity=True),  # the wingbeat's swing
-    "roll": Input("roll_rad", math.pi / 2, lateral=True),
-    # the roll rate scaled as the pitch rate; the yaw rate's scale: a turn of 90 deg in 0.16 s
-    "roll_rate": Input("roll_rate_rad_s", 30.0, velocity=True, lateral=True),
-    "yaw_rate": Input("yaw_rate_rad_s", 10.0, velocity=True, lateral=True),
-    "target_forward": Input("target_forward", 1.0, course=True),
-    "target_left": Input("target_left", 1.0, course=True, lateral=True),
-    "target_up": Input("target_up", 1.0, course=True),
-    "target_distance": Input("target_distance_m", 1.0, course=True),  # a course's legs
-}
-"""The mlp's inputs by name (config ``controller.inputs``)."""
-DEFAULT_INPUTS = ("pitch", "altitude", "flap", "flap_state", "forward_velocity",
-                  "vertical_velocity", "pitch_rate")
-"""The mlp's inputs unless configured (those of the longitudinal cruise)."""
-SIDES = ("left", "right")
-"""The wings' sides, in the order of per-side arrays."""
-SHARED_OUTPUTS = ("feathering", "flap_offset", "flap_amplitude")
-"""The outputs that set both wings alike."""
-OUTPUTS = SHARED_OUTPUTS + tuple(f"{name}_{side}" for name in SHARED_OUTPUTS for side in SIDES)
-"""The mlp's outputs (config ``controller.outputs``): each shared one, or its two
-per-side ones (``feathering_left``, ``feathering_right``, ...), not both; one
-left out keeps its unmodulated value (feathering 0, offset 0, amplitude 1)."""
 _DEG = math.pi / 180
 
 
@@ -249,15 +130,15 @@ class ControllerParams:
     takes the fields below at their defaults; 'mlp': MLPController, shaped by them."""
     hidden: tuple[int, ...] = (8, 8)
     """Units of each tanh hidden layer, from the inputs on. Assumption."""
-    inputs: tuple[str, ...] = DEFAULT_INPUTS
-    """Inputs, in order, from INPUTS."""
-    outputs: tuple[str, ...] = SHARED_OUTPUTS
-    """Outputs, in order, from OUTPUTS."""
+    inputs: tuple[str, ...] = signals.DEFAULT_INPUTS
+    """Inputs, in order, from signals.INPUTS."""
+    outputs: tuple[str, ...] = signals.SHARED_OUTPUTS
+    """Outputs, in order, from signals.OUTPUTS."""
     mirror: bool = False
     """True: a left-right symmetric controller. The outputs (shared names only)
     set the left wing; the right wing's come from the same network on the
-    flight's mirror image: its lateral inputs (Input.lateral) negated, the
-    right wing's flap angle for flap (Input.mirrored_field). Turning
+    flight's mirror image: its lateral inputs (signals.Input.lateral) negated, the
+    right wing's flap angle for flap (signals.Input.mirrored_field). Turning
     left and turning right are then one skill, and a symmetric state gets a
     symmetric stroke. Assumption (papilio's): the butterfly is symmetric."""
     flap_offset_range_rad: tuple[float, float] = (-20 * _DEG, 20 * _DEG)
@@ -288,8 +169,8 @@ class ControllerParams:
             shown = list(self.hidden) if isinstance(self.hidden, (list, tuple)) else self.hidden
             raise ControllerError("controller.hidden must be a non-empty list of layer sizes"
                                   f" (integers from 1 to 1024), got {shown!r}")
-        for key, names, allowed in (("inputs", self.inputs, tuple(INPUTS)),
-                                    ("outputs", self.outputs, OUTPUTS)):
+        for key, names, allowed in (("inputs", self.inputs, tuple(signals.INPUTS)),
+                                    ("outputs", self.outputs, signals.OUTPUTS)):
             if not names:
                 raise ControllerError(f"controller.{key} must name at least one of:"
                                       f" {', '.join(allowed)}")
@@ -299,16 +180,18 @@ class ControllerParams:
                                           f" choose from: {', '.join(allowed)}")
                 if names.count(name) > 1:
                     raise ControllerError(f"controller.{key} names {name!r} twice")
-        for name in SHARED_OUTPUTS:
-            sided = [f"{name}_{side}" for side in SIDES if f"{name}_{side}" in self.outputs]
+        for name in signals.SHARED_OUTPUTS:
+            sided = [f"{name}_{side}" for side in signals.SIDES
+                     if f"{name}_{side}" in self.outputs]
             if name in self.outputs and sided:
                 raise ControllerError(f"controller.outputs names {name!r} for both wings and"
                                       f" {sided[0]!r} for one: choose one of the two")
-        sided = [name for name in self.outputs if name not in SHARED_OUTPUTS]
+        sided = [name for name in self.outputs if name not in signals.SHARED_OUTPUTS]
         if self.mirror and sided:
             raise ControllerError(
                 "controller.mirror = true takes outputs for both wings"
-                f" ({', '.join(SHARED_OUTPUTS)}), each then set per wing; got {sided[0]!r}")
+                f" ({', '.join(signals.SHARED_OUTPUTS)}), each then set per wing;"
+                f" got {sided[0]!r}")
         low, high = self.flap_offset_range_rad
         if not (-90 * _DEG < low < 0 < high < 90 * _DEG):
             raise ControllerError(
@@ -322,7 +205,7 @@ class ControllerParams:
     @property
     def per_side(self) -> bool:
         """Whether some output sets one wing only."""
-        return self.kind == "mlp" and (self.mirror or any(name not in SHARED_OUTPUTS
+        return self.kind == "mlp" and (self.mirror or any(name not in signals.SHARED_OUTPUTS
                                                           for name in self.outputs))
 
     @property
@@ -365,7 +248,7 @@ class ControllerParams:
 class MLPController:
     """A multilayer perceptron, one weight vector per flight: feathering and flapping.
 
-    The inputs (ControllerParams.inputs, each divided by its INPUTS scale) pass
+    The inputs (ControllerParams.inputs, each divided by its signals.INPUTS scale) pass
     through tanh hidden layers with biases to a linear output layer with
     biases; each output o is mapped by a shifted tanh onto its range,
 
@@ -396,8 +279,8 @@ class MLPController:
         params.validate()
         weights = weight_rows(weights, params.nweight, f"the {params.describe()}")
         self.params, self.weights = params, weights
-        self.observes_velocity = any(INPUTS[name].velocity for name in params.inputs)
-        self._inputs = [INPUTS[name] for name in params.inputs]
+        self.observes_velocity = any(signals.INPUTS[name].velocity for name in params.inputs)
+        self._inputs = [signals.INPUTS[name] for name in params.inputs]
         self._layers = []
         n, start = len(weights), 0
         for n_in, n_out in zip(params.layer_sizes[:-1], params.layer_sizes[1:]):
@@ -418,11 +301,11 @@ class MLPController:
         self._shift = np.arctanh((2 * self._nominal - low - high) / (high - low))
         self._tanh_shift = np.tanh(self._shift)
 
-    def __call__(self, observation: Observation) -> np.ndarray | Command:
-        """Feathering, (n,) or per side (n, 2), rad; with flapping outputs a Command."""
+    def __call__(self, observation: signals.Observation) -> np.ndarray | signals.Command:
+        """Feathering, (n,) or per side (n, 2), rad; with flapping outputs a signals.Command."""
         rows = observation.flight if len(self.weights) > 1 else np.zeros(
             len(observation.flight), dtype=int)
-        signal = input_signal(observation, self._inputs)
+        signal = signals.input_signal(observation, self._inputs)
         if self.params.mirror:  # the left wing's pass, then the right's on the mirror image
             mirrored = np.stack([(-1.0 if item.lateral else 1.0)
                                  * getattr(observation, item.mirrored_field or item.field)
@@ -452,7 +335,7 @@ class MLPController:
                 value[kind][:, side] = column
         if not self.params.modulates_flapping:
             return value["feathering"]
-        return Command(feathering_rad=value["feathering"],
+        return signals.Command(feathering_rad=value["feathering"],
                        flap_amplitude=value["flap_amplitude"],
                        flap_offset_rad=value["flap_offset"])
 
@@ -460,7 +343,7 @@ class MLPController:
 def _kind(output: str) -> tuple[str, int | None]:
     """(shared output, side index or None) of an output name: ('feathering', 0)
     for 'feathering_left', ('flap_offset', None) for 'flap_offset'."""
-    for index, side in enumerate(SIDES):
+    for index, side in enumerate(signals.SIDES):
         if output.endswith("_" + side):
             return output[:-len(side) - 1], index
     return output, None

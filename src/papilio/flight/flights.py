@@ -11,7 +11,7 @@ Memory: the samples are kept whole in the returned record, or, given a sink,
 handed to it in blocks of a bounded window, so that a flight of any length runs
 in memory that does not grow with it.
 
-A controller may also modulate each flight's flapping (controllers.Command):
+A controller may also modulate each flight's flapping (signals.Command):
 the flight's servo then follows its own curve q_c + a (q(t) - q_c) + d, the
 offset d and amplitude factor a ramped linearly over each control step from
 their old values to the new ones, with the feed-forward of the ramped curve
@@ -21,18 +21,18 @@ hinge servos (servo_power).
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from typing import Callable, Protocol
+from typing import Callable
 
 import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from papilio.control import controllers
+from papilio.control import controllers, signals
 from papilio.flight import course as course_
 from papilio.flight import kinematics, observation
-from papilio.flight.params import ALTITUDE, COMPLETE, NUMERICAL, FlightParams, SimulationError
+from papilio.flight.endings import FlightEnds
+from papilio.flight.params import FlightParams, SimulationError, StepScore
 from papilio.flight.record import FlightRecord, SampleSink
 from papilio.flight.samples import SampleBuffer, check_memory
 from papilio.flight.stroke import MAX_CHUNK_STEPS, UNMODULATED, FlapCommands, FlapModulation, sides
@@ -43,15 +43,6 @@ _OPEN_LOOP_CHUNK_S = 1.0
 """Physics time per rollout call when the controller is open loop, s."""
 _WINDOW_SAMPLES = 1000
 """Samples held between hand-overs to a sink, beyond those of one rollout call."""
-
-
-class StepScore(Protocol):
-    """Per-step terms of a flight score, from the centre-of-mass track."""
-
-    def __call__(self, forward_m: np.ndarray, altitude_m: np.ndarray) -> np.ndarray:
-        """Centre-of-mass x and z relative to the start after each of k steps of m
-        flights, (m, k) each -> (m, k) terms."""
-        ...
 
 
 class Flights:
@@ -92,6 +83,7 @@ class Flights:
         self.record_steps = params.steps(params.record_dt_s, "record_dt_s")
         self.centre_of_mass = kinematics.CentreOfMass(model.body(butterfly.body_id).ipos)
         """The body's centre of mass from the free joint's state."""
+        self._ends = FlightEnds(params, self.record_steps, self.centre_of_mass, model)
         self._qpos0 = self.initial_qpos()
         self._com0 = self.com(self._qpos0)  # the start's centre of mass, world, m
         self._qvel0 = self.initial_qvel()
@@ -224,7 +216,7 @@ class Flights:
             control, stroke = self._chunk_controls(active, step, k, feather, modulation,
                                                    modulated)
             out, warned, failed = self._roll_out(sim, active, k, control, power)
-            ended, chunk_altitude = self._end_flights(raw, active, step, k, out, com0, feather,
+            ended, chunk_altitude = self._ends(raw, active, step, k, out, com0, feather,
                                                       stroke, warned, failed, score, progress_)
             step += k
             state = out["qpos"][~ended, -1]
@@ -266,7 +258,7 @@ class Flights:
         """Store a controller's output for the active flights: their feathering
         (clipped to its range) and, from a Command, the flapping modulation.
         Returns whether the output modulated the flapping."""
-        modulates = isinstance(output, controllers.Command)
+        modulates = isinstance(output, signals.Command)
         if modulates:
             if not controller.closed_loop:
                 raise SimulationError("a controller that modulates the flapping must"
@@ -325,7 +317,7 @@ class Flights:
 
     def _observe(self, step: int, flights: np.ndarray, qpos: np.ndarray,
                  altitude: np.ndarray, qvel: np.ndarray | None,
-                 progress_: course_.Progress | None = None) -> controllers.Observation:
+                 progress_: course_.Progress | None = None) -> signals.Observation:
         """The observation of flights at step; with their qvel, their velocities
         too; with a course's progress, the next point seen from the body."""
         return observation.observe(
@@ -334,130 +326,6 @@ class Flights:
             qvel=qvel, velocity_xz=None if qvel is None else self.com_velocity_xz(qpos, qvel),
             com_m=None if progress_ is None else self.com(qpos) - self._com0,
             target_m=None if progress_ is None else progress_.target(flights))
-
-    def _end_flights(self, raw: "SampleBuffer", active: np.ndarray, step: int, k: int, out: dict,
-                     com0: np.ndarray, feather: np.ndarray, stroke: np.ndarray,
-                     warned: np.ndarray, failed: dict[int, str], score: StepScore | None,
-                     progress_: course_.Progress | None = None
-                     ) -> tuple[np.ndarray, np.ndarray]:
-        """Store this chunk's samples and end the flights that stop in it.
-
-        Flights that go on are stored together; only those that end in this
-        chunk are looked at one by one. feather: (n, 2) every flight's feathering
-        commands; stroke: (m, k, 2, 2) the flights' flapping amplitude factor and
-        offset of each wing after each substep; with out's
-        actuator_force, the servos' work is summed too; with a course's progress,
-        the flights walk it, and one that passes its last point ends there.
-
-        Returns:
-          a bool mask over active of the flights that ended, and the
-          centre-of-mass height above the start after each substep, (m, k).
-        """
-        ended = np.zeros(len(active), dtype=bool)
-        raised = np.zeros(len(active), dtype=bool)
-        for i, flight in enumerate(active if failed else ()):
-            if int(flight) in failed:  # MuJoCo raised: the state did not advance
-                raised[i] = ended[i] = True
-                raw.end(flight, step, NUMERICAL, f"MuJoCo error: {failed[int(flight)]}")
-        chunk = self._check_chunk(raw, active, step, k, out, com0, score, progress_)
-        stops = (chunk.bad.any(axis=1) | chunk.high.any(axis=1) | warned
-                 | (chunk.complete_at <= k)) & ~raised
-        counted = np.full(len(active), k)  # steps of the chunk each flight lives
-        # substep j of the chunk ends at global step step + j + 1
-        sample_at = np.flatnonzero((step + np.arange(1, k + 1)) % self.record_steps == 0)
-        samples = (step + sample_at + 1) // self.record_steps
-        going = np.flatnonzero(~stops & ~raised)
-        qpos, qvel, force = out["qpos"], out["qvel"], out["qfrc_passive"][..., 0:3]
-        if len(going):
-            flights = active[going]
-            if chunk.terms is not None:
-                raw.score[flights] += chunk.terms[going].sum(axis=1)
-            if chunk.work is not None:
-                raw.work[flights] += chunk.work[going].sum(axis=1)
-            if len(sample_at):
-                rows = np.ix_(going, sample_at)
-                raw.store(flights[:, None], samples[None, :], qpos[rows], qvel[rows],
-                          force[rows], feather[flights][:, None, :], stroke[rows])
-            raw.final_qpos[flights] = qpos[going, -1]
-        for i in np.flatnonzero(stops):
-            counted[i] = self._end_flight(raw, i, active[i], step, k, out, chunk, warned[i],
-                                          sample_at, feather, stroke)
-            ended[i] = True
-        if progress_ is not None:
-            progress_.walk(active[~raised], chunk.track[~raised], step, self.params.dt_s,
-                           limit=counted[~raised])
-        return ended, chunk.altitude
-
-    def _check_chunk(self, raw: "SampleBuffer", active: np.ndarray, step: int, k: int,
-                     out: dict, com0: np.ndarray, score: StepScore | None,
-                     progress_: course_.Progress | None) -> "_Chunk":
-        """The checks and sums of a chunk's states, every flight and substep at once."""
-        p = self.params
-        qpos, qvel = out["qpos"], out["qvel"]
-        with np.errstate(invalid="ignore", over="ignore"):
-            com_x, com_z = self.centre_of_mass.xz(qpos)
-            altitude = com_z - com0[2]
-            high = np.abs(altitude) > p.altitude_limit_m
-            # finite and slow enough: checked for the whole chunk first, in detail if not
-            speed_cap = p.divergence_speed_m_s / math.sqrt(3)
-            if np.isfinite(qpos.sum()) and np.abs(qvel[..., 0:3]).max() < speed_cap:
-                finite = np.ones(qpos.shape[:2], dtype=bool)
-                bad = np.zeros(qpos.shape[:2], dtype=bool)
-            else:
-                finite = np.isfinite(qpos).all(axis=-1) & np.isfinite(qvel).all(axis=-1)
-                speed2 = np.einsum("mki,mki->mk", qvel[..., 0:3], qvel[..., 0:3])
-                bad = ~finite | (speed2 > p.divergence_speed_m_s**2)
-            lateral = score is not None and getattr(score, "needs_lateral", False)
-            # the whole track, where the course or the score's course tolerance needs it
-            track = self.com(qpos) - com0 if progress_ is not None or lateral else None
-            terms = None
-            if lateral:
-                terms = score(com_x - com0[0], altitude, track[..., 1])
-            elif score is not None:
-                terms = score(com_x - com0[0], altitude)
-            if progress_ is not None:
-                complete_at = progress_.walk(active, track, step, p.dt_s, commit=False)
-            else:
-                complete_at = np.full(len(active), k + 1)
-            work = (kinematics.servo_power(self.butterfly.model, out["actuator_force"], qvel)
-                    * p.dt_s if raw.work is not None else None)
-        return _Chunk(altitude, high, finite, bad, track, terms, complete_at, work)
-
-    def _end_flight(self, raw: "SampleBuffer", i: int, flight: int, step: int, k: int,
-                    out: dict, chunk: "_Chunk", warned: bool, sample_at: np.ndarray,
-                    feather: np.ndarray, stroke: np.ndarray) -> int:
-        """End the flight in row i of the chunk, at the first of its ends; store what
-        it lived of the chunk. Returns the chunk's steps that it lived."""
-        p = self.params
-        qpos, qvel, force = out["qpos"], out["qvel"], out["qfrc_passive"][..., 0:3]
-        stop, reason, why = k, None, ""
-        if warned:  # it stopped stepping at the warning: its records repeat from there
-            moved = np.flatnonzero(np.any(qpos[i] != qpos[i, -1], axis=-1))
-            stop = int(moved[-1]) + 1 if len(moved) else 0
-            reason, why = NUMERICAL, "MuJoCo warning"
-        first_bad = np.flatnonzero(chunk.bad[i])
-        first_high = np.flatnonzero(chunk.high[i])
-        if len(first_bad) and first_bad[0] <= stop:
-            stop, reason = int(first_bad[0]), NUMERICAL
-            why = ("non-finite state" if not chunk.finite[i, stop]
-                   else f"body speed above {p.divergence_speed_m_s} m/s")
-        if len(first_high) and first_high[0] < stop:
-            stop, reason, why = int(first_high[0]) + 1, ALTITUDE, ""
-        if chunk.complete_at[i] <= stop:  # passed before any other end: the last point's
-            stop, reason, why = int(chunk.complete_at[i]), COMPLETE, ""  # step counts
-        # samples are states that lived: not the one that left the band
-        keep = sample_at[sample_at < (stop - 1 if reason == ALTITUDE else stop)]
-        if stop > 0 and chunk.finite[i, stop - 1]:
-            raw.final_qpos[flight] = qpos[i, stop - 1]
-        if len(keep):
-            raw.store(flight, (step + keep + 1) // self.record_steps, qpos[i, keep],
-                      qvel[i, keep], force[i, keep], feather[flight], stroke[i, keep])
-        if chunk.terms is not None:
-            raw.score[flight] += chunk.terms[i, :stop].sum()
-        if chunk.work is not None:
-            raw.work[flight] += chunk.work[i, :stop].sum(axis=0)
-        raw.end(flight, step + stop, reason, why)
-        return stop
 
     def _record(self, raw: "SampleBuffer", com0: np.ndarray, count: int | None = None
                 ) -> FlightRecord:
@@ -491,24 +359,3 @@ class Flights:
                 course_reached_s=None if raw.course is None else raw.course.reached_s,
                 course_closest_m=None if raw.course is None else raw.course.closest_m,
                 course_points_m=None if raw.course is None else raw.course.points)
-
-
-@dataclasses.dataclass(frozen=True)
-class _Chunk:
-    """What the checks of one chunk found, (m, k) over its flights and substeps."""
-
-    altitude: np.ndarray
-    """Centre-of-mass height above the start, m."""
-    high: np.ndarray
-    """Outside the altitude band."""
-    finite: np.ndarray
-    bad: np.ndarray
-    """Non-finite, or faster than the divergence speed."""
-    track: np.ndarray | None
-    """(m, k, 3) the centre of mass relative to the start, where needed."""
-    terms: np.ndarray | None
-    """The score's per-step terms."""
-    complete_at: np.ndarray
-    """(m,) the substep at which each flight passes its course's last point (k + 1: not)."""
-    work: np.ndarray | None
-    """(m, k, 2) the servos' positive and net work of each step, J."""

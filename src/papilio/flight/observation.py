@@ -1,5 +1,5 @@
 """What a controller sees of a batch of flights: the one builder of a
-controllers.Observation, for the Python path's flights and the gymnasium env.
+signals.Observation, for the Python path's flights and the gymnasium env.
 
 The compiled drive builds the same observation in C (papilio.drive's control());
 the tests that fly both paths to the same bits hold the two to each other.
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from papilio.control import controllers
+from papilio.control import signals
 from papilio.flight import kinematics
 from papilio.physics.model import ButterflyModel
 
@@ -19,7 +19,7 @@ def observe(butterfly: ButterflyModel, qpos: np.ndarray, *, time_s: float,
             qvel: np.ndarray | None = None,
             velocity_xz: tuple[np.ndarray, np.ndarray] | None = None,
             com_m: np.ndarray | None = None,
-            target_m: np.ndarray | None = None) -> controllers.Observation:
+            target_m: np.ndarray | None = None) -> signals.Observation:
     """The observation of n flights.
 
     Args:
@@ -48,7 +48,7 @@ def observe(butterfly: ButterflyModel, qpos: np.ndarray, *, time_s: float,
         rates.update(forward_velocity_m_s=forward, vertical_velocity_m_s=vertical,
                      pitch_rate_rad_s=-qvel[:, 4], roll_rate_rad_s=qvel[:, 3],
                      yaw_rate_rad_s=qvel[:, 5])
-    return controllers.Observation(
+    return signals.Observation(
         time_s=time_s,
         flight=flights,
         pitch_rad=kinematics.body_pitch(qpos[:, 3:7]),

@@ -1,10 +1,13 @@
-"""How a flight is run (FlightParams), and why it ends: the end reasons that the
-Python path, the compiled drive and the tasks share."""
+"""How a flight is run (FlightParams), what it may sum at each step (StepScore), and
+why it ends: the end reasons that the Python path, the compiled drive and the tasks share."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Protocol
+
+import numpy as np
 
 # termination reasons
 TIME = "time"
@@ -110,3 +113,12 @@ class FlightParams:
         time, track, velocity, angles, commands, stroke modulation and force per
         sample."""
         return self.nsample * 8 * (nq + nv + 22)
+
+
+class StepScore(Protocol):
+    """Per-step terms of a flight score, from the centre-of-mass track."""
+
+    def __call__(self, forward_m: np.ndarray, altitude_m: np.ndarray) -> np.ndarray:
+        """Centre-of-mass x and z relative to the start after each of k steps of m
+        flights, (m, k) each -> (m, k) terms."""
+        ...

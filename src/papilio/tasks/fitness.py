@@ -62,7 +62,7 @@ class FitnessError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Eq5:
-    """Per-step terms of H (a papilio.flight.flights.StepScore)."""
+    """Per-step terms of H (a papilio.flight.params.StepScore)."""
 
     needs_power: ClassVar[bool] = False
     """Eq. 5 needs no servo work (Flights.run(power=False))."""
@@ -147,7 +147,7 @@ class CruiseParams:
 @dataclasses.dataclass(frozen=True)
 class Cruise:
     """The cruise fitness (module docstring): per-step time within the altitude
-    tolerance (a papilio.flight.flights.StepScore, summed into record.score), combined with
+    tolerance (a papilio.flight.params.StepScore, summed into record.score), combined with
     the flight's speed and servo work by flight_fitness()."""
 
     needs_power: ClassVar[bool] = True

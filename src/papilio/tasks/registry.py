@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from papilio.control import controllers
+from papilio.control import controllers, signals
 from papilio.flight import course
 from papilio.physics import wind
 
@@ -66,7 +66,7 @@ class Task:
 
 TASKS = {
     "cruise": Task("cruise", "level flight at a target speed", "cruise",
-                   controllers.DEFAULT_INPUTS, controllers.SHARED_OUTPUTS),
+                   signals.DEFAULT_INPUTS, signals.SHARED_OUTPUTS),
     "waypoints": Task("waypoints", "pass 3-D points in order, each within a radius",
                       "waypoints", _BODY + _TARGET, _PER_SIDE, course=True),
     "gust": Task("gust", "hold course and altitude through a gust", "cruise", _BODY, _PER_SIDE,
@@ -183,7 +183,7 @@ def check(run_config: "config.RunConfig") -> None:
     params = run_config.task
     params.validate()
     uses_target = [name for name in run_config.controller.inputs
-                   if controllers.INPUTS[name].course] if run_config.controller.kind == "mlp" \
+                   if signals.INPUTS[name].course] if run_config.controller.kind == "mlp" \
         else []
     if uses_target and not params.flies_course:
         raise TaskError(f"controller input {uses_target[0]!r} needs a course: task.name ="
@@ -225,7 +225,7 @@ def apply(run_config: "config.RunConfig", name: str,
                         f"controller.{key} applies to controller.kind = 'mlp': set kind ="
                         f" 'mlp' to choose them, or leave them out for the {name} task's")
             # a mirrored network takes the shared outputs, each then set per wing
-            outputs = (controllers.SHARED_OUTPUTS if run_config.controller.mirror
+            outputs = (signals.SHARED_OUTPUTS if run_config.controller.mirror
                        else task.outputs)
             changes["controller"] = dataclasses.replace(
                 run_config.controller, kind="mlp", inputs=task.inputs, outputs=outputs)

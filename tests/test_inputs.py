@@ -59,6 +59,7 @@ def write(path, text):
     ("[flapping]\nkeyframes = \"a\\u0000b.csv\"\n", ["flapping.keyframes", "NUL byte"]),
     ("[butterfly]\nplanform = \"x\\u0000\"\n", ["NUL byte"]),
     ("[butterfly]\nwing_length_m = 1e6\n", ["butterfly.wing_length_m"]),
+    ("[butterfly]\nwing_length_m = 1e-4\n", ["MuJoCo cannot compile the butterfly"]),
     ("[butterfly]\nbody_mass_kg = 1e-30\n", ["butterfly.body_mass_kg"]),
     ("[search]\nvelocity_clamp = 1e308\n", ["search.velocity_clamp"]),
     ("[search]\ninit_range = 1e308\n", ["search.init_range"]),
@@ -70,6 +71,7 @@ def write(path, text):
                                                               "weights"]),
     ("[flight]\nduration_s = [[[[[[[[1]]]]]]]]\n", ["flight.duration_s"]),
     ("a = " + "[" * 5000 + "]" * 5000 + "\n", ["not valid TOML"]),
+    ("[butterfly]\nwing_rings = " + "1" * 5000 + "\n", ["not valid TOML", "digits"]),
 ])
 @pytest.mark.parametrize("command", ["fly", "optimize"])
 def test_a_config_out_of_range_is_refused_before_anything_is_written(
@@ -86,6 +88,12 @@ def test_a_nul_byte_in_an_output_path_is_refused(tmp_path, capsys):
                  ["model", "--out", out], ["sweep", "--resume", out, "--quiet"]):
         refused(capsys, argv, "NUL byte")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_setting_of_too_many_digits_is_refused(tmp_path, capsys):
+    refused(capsys, ["fly", "--set", "butterfly.wing_rings=" + "1" * 5000, "--out",
+                     str(tmp_path / "o")], "--set", "butterfly.wing_rings must be",
+            out=tmp_path / "o")
 
 
 def test_a_huge_duration_or_sample_interval_from_the_command_line_is_refused(tmp_path,
@@ -233,6 +241,7 @@ def _damaged(trained, tmp_path, change):
     (lambda c: c.update(generation=1), ["generation"]),
     (lambda c: c.update(config_toml=3), ["another configuration"]),
     (lambda c: c.pop("optimizer"), ["generation and optimizer"]),
+    (lambda c: c["optimizer"].update(optimizer=[]), ["unknown optimizer []"]),
 ])
 def test_a_damaged_checkpoint_is_refused_naming_what_is_wrong(tmp_path, capsys, trained,
                                                               change, words):

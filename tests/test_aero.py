@@ -517,7 +517,8 @@ def test_added_mass_state_follows_time_and_reset():
 @pytest.mark.parametrize("key, value, message", [
     ("rotational", "yes", "config 'rotational' must be on or off"),
     ("added_mass", "1", "config 'added_mass' must be on or off"),
-    ("crot", "nan", "config 'crot' must hold finite numbers"),
+    ("crot", "nan", "config 'crot' must hold 1 finite decimal number"),
+    ("crot", "0x1p-3", "config 'crot' must hold 1 finite decimal number"),
     ("chord", "-0.01", "chord must be >= 0 m"),
 ])
 def test_bad_rotational_and_added_mass_config_is_refused(key, value, message):

@@ -433,7 +433,19 @@ def test_compiled_generations_score_as_the_python_path():
 
 @pytest.mark.parametrize("key, value, message", [
     ("weights", "0 " * 24, "config 'weights' must hold 25 numbers"),
-    ("weights", "0 " * 24 + "nan", "config 'weights' must hold finite numbers"),
+    ("weights", "0 " * 24 + "nan", "config 'weights' must hold finite decimal numbers"),
+    ("weights", "0 " * 26, "config 'weights' must hold 25 numbers for this network, got 26"),
+    ("frequency", "0x10", r"config 'frequency' must hold 1 finite decimal number\(s\), got '0x10'"),
+    ("servo", "0x1p10 0.7", "config 'servo' must hold 2 finite decimal"),
+    ("frequency", "inf", "config 'frequency' must hold 1 finite decimal"),
+    ("targets", "0 " * 800, "config 'targets' must hold 1 to 256 points .* got 800 numbers"),
+    ("keyframes", "0 0 1e-300 1 0.5 0", "phases must lie at least 1e-06 of a wingbeat apart"),
+    ("keyframes", "0 0 0.5 1 0.9999999 0", r"the last from the first one's next too \(got 1e-07\)"),
+    ("flap", "flap_left flap_left", "they name 'flap_left' twice"),
+    ("flap", "feather_left feather_right", "'feather_left' twice"),
+    ("flap", "flap_right flap_left", "the left actuators .* must drive the flapping joint and"
+                                     " then the feathering joint of one wing"),
+    ("feather", "feather_right feather_left", "the left actuators"),
     ("keyframes", "0 0 0.5 1", "config 'keyframes' must hold 3 to 1000"),
     ("keyframes", "0 0 " * 1001, "config 'keyframes' must hold 3 to 1000"),
     ("keyframes", "0 0 0.6 1 0.5 0", "phases must increase strictly"),
@@ -450,7 +462,17 @@ def test_a_malformed_config_fails_to_load_naming_the_key(butterfly, curve, key, 
     cfg = drive.plugin_config(butterfly, curve, FlightParams(),
                               controllers.ControllerParams(), np.zeros(25))
     cfg[key] = value
-    with pytest.raises(drive.DriveError, match=message):
+    with pytest.raises(drive.DriveError, match=message) as refused:
+        drive.with_drive(butterfly, cfg)
+    assert str(refused.value).count("papilio.drive:") == 1  # the reason, once
+
+
+def test_a_crossed_pair_of_wings_is_refused(butterfly, curve):
+    """The left wing is the one on +y: both pairs named right first cross the wings."""
+    cfg = drive.plugin_config(butterfly, curve, FlightParams())
+    cfg["flap"], cfg["feather"] = "flap_right flap_left", "feather_right feather_left"
+    with pytest.raises(drive.DriveError, match="name the left wing first: its body"
+                                               " \\('wing_right'\\) must lie on the \\+y side"):
         drive.with_drive(butterfly, cfg)
 
 

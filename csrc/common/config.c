@@ -15,32 +15,7 @@ int config_given(const mjModel* m, int instance, const char* key) {
 
 int config_vector(const mjModel* m, int instance, const char* plugin, const char* key,
                   double* out, int n) {
-  const char* text = mj_getPluginConfig(m, instance, key);
-  if (!text || !text[0]) {
-    return 0;  // absent: caller keeps its default
-  }
-  char* end = NULL;
-  const char* p = text;
-  for (int i = 0; i < n; i++) {
-    out[i] = strtod(p, &end);
-    if (end == p) {
-      mju_warning("%s: config '%s' must hold %d number(s), got '%s'", plugin, key, n, text);
-      return -1;
-    }
-    p = end;
-  }
-  while (*p == ' ' || *p == '\t' || *p == '\n') p++;
-  if (*p) {
-    mju_warning("%s: config '%s' must hold %d number(s), got '%s'", plugin, key, n, text);
-    return -1;
-  }
-  for (int i = 0; i < n; i++) {
-    if (!isfinite(out[i])) {
-      mju_warning("%s: config '%s' must hold finite numbers, got '%s'", plugin, key, text);
-      return -1;
-    }
-  }
-  return 0;
+  return config_exact(m, instance, plugin, key, out, n, 0);
 }
 
 int config_whole(const mjModel* m, int instance, const char* plugin, const char* key,
@@ -54,42 +29,74 @@ int config_whole(const mjModel* m, int instance, const char* plugin, const char*
   return 0;
 }
 
+// The next number of *p, written in decimal (no hex, inf or nan), into *value;
+// 1 and *p past it, 0 at the end of the text, -1 if what comes next is no finite
+// decimal number.
+static int next_number(const char** p, double* value) {
+  while (is_space(**p)) (*p)++;
+  if (!**p) return 0;
+  char* end = NULL;
+  *value = strtod(*p, &end);
+  if (end == *p || !isfinite(*value) || (*end && !is_space(*end))) return -1;
+  for (const char* c = *p; c < end; c++) {
+    if (!strchr("0123456789+-.eE", *c)) return -1;  // strtod also reads 0x1p3, inf, nan
+  }
+  *p = end;
+  return 1;
+}
+
+// How many numbers the text holds (counting past max without storing), the
+// first max of them into out; -1 if it holds something else.
+static int parse_numbers(const char* text, double* out, int max) {
+  const char* p = text;
+  int n = 0, got;
+  double value;
+  while ((got = next_number(&p, &value)) == 1) {
+    if (n < max) out[n] = value;
+    n++;
+  }
+  return got < 0 ? -1 : n;
+}
+
+int config_peek(const mjModel* m, int instance, const char* key, double* out, int max) {
+  const char* text = mj_getPluginConfig(m, instance, key);
+  if (!text) return 0;
+  return parse_numbers(text, out, max);
+}
+
 int config_numbers(const mjModel* m, int instance, const char* plugin, const char* key,
                    double* out, int max) {
   const char* text = mj_getPluginConfig(m, instance, key);
   if (!text) return 0;
-  const char* p = text;
-  int n = 0;
-  for (;;) {
-    while (is_space(*p)) p++;
-    if (!*p) break;
-    char* end = NULL;
-    double value = strtod(p, &end);
-    if (end == p || !isfinite(value)) {
-      mju_warning("%s: config '%s' must hold finite numbers, got '%.60s'", plugin, key, text);
-      return -1;
-    }
-    if (n == max) {
-      mju_warning("%s: config '%s' holds more than %d numbers", plugin, key, max);
-      return -1;
-    }
-    out[n++] = value;
-    p = end;
+  int n = parse_numbers(text, out, max);
+  if (n < 0) {
+    mju_warning("%s: config '%s' must hold finite decimal numbers, got '%.60s'", plugin, key,
+                text);
+    return -1;
+  }
+  if (n > max) {
+    mju_warning("%s: config '%s' holds %d numbers, more than the %d allowed", plugin, key, n,
+                max);
+    return -1;
   }
   return n;
 }
 
 int config_exact(const mjModel* m, int instance, const char* plugin, const char* key,
                  double* out, int n, int required) {
-  double buffer[8];
-  int got = config_numbers(m, instance, plugin, key, buffer, 8);
-  if (got < 0) return -1;
+  const char* text = mj_getPluginConfig(m, instance, key);
+  int got = text ? parse_numbers(text, NULL, 0) : 0;
+  if (got < 0) {
+    mju_warning("%s: config '%s' must hold %d finite decimal number(s), got '%.60s'", plugin,
+                key, n, text);
+    return -1;
+  }
   if (got == 0 && !required) return 0;
   if (got != n) {
     mju_warning("%s: config '%s' must hold %d number(s), got %d", plugin, key, n, got);
     return -1;
   }
-  memcpy(out, buffer, n * sizeof(double));
+  parse_numbers(text, out, n);
   return 0;
 }
 

@@ -25,12 +25,19 @@ int config_vector(const mjModel* m, int instance, const char* plugin, const char
 int config_whole(const mjModel* m, int instance, const char* plugin, const char* key,
                  double low, double high, double* out);
 
+// Numbers are written in decimal: hex (0x1p3), inf and nan are refused.
+
 // Up to max finite numbers of key into out; returns how many (0: absent), or
 // -1 with a warning if the text holds something else or more than max.
 int config_numbers(const mjModel* m, int instance, const char* plugin, const char* key,
                    double* out, int max);
 
-// Exactly n numbers (at most 8) into out; absent: out kept, unless required (an
+// How many finite decimal numbers key holds (0: absent; counting past max), the
+// first max of them into out; -1 if it holds something else. Silent: for the
+// callbacks that MuJoCo calls before init checks the config (nstate).
+int config_peek(const mjModel* m, int instance, const char* key, double* out, int max);
+
+// Exactly n numbers into out; absent: out kept, unless required (an
 // error). 0, or -1 with a warning that says how many it got.
 int config_exact(const mjModel* m, int instance, const char* plugin, const char* key,
                  double* out, int n, int required);

@@ -33,6 +33,51 @@ static int read_actuators(const mjModel* m, int instance, const char* key,
   return 0;
 }
 
+// The four actuators drive four joints, one flapping and one feathering joint
+// on each wing: left before right in each pair, the left wing on the body's +y
+// side, and on each wing the flapping joint first (outer), then the feathering
+// joint. 0, or -1 with a warning naming what is doubled or crossed.
+static int check_wings(const mjModel* m, const Drive* drive) {
+  int act[4] = {drive->flap_act[0], drive->flap_act[1], drive->feather_act[0],
+                drive->feather_act[1]};
+  int joint[4];
+  for (int i = 0; i < 4; i++) joint[i] = m->actuator_trnid[2 * act[i]];
+  for (int i = 0; i < 4; i++) {
+    for (int j = 0; j < i; j++) {
+      if (act[i] == act[j]) {
+        mju_warning(DRIVE_PLUGIN ": config 'flap' and 'feather' must name four actuators;"
+                    " they name '%s' twice", mj_id2name(m, mjOBJ_ACTUATOR, act[i]));
+        return -1;
+      }
+      if (joint[i] == joint[j]) {
+        mju_warning(DRIVE_PLUGIN ": config 'flap' and 'feather' must name four actuators on"
+                    " four joints; '%s' and '%s' both drive joint '%s'",
+                    mj_id2name(m, mjOBJ_ACTUATOR, act[j]), mj_id2name(m, mjOBJ_ACTUATOR, act[i]),
+                    mj_id2name(m, mjOBJ_JOINT, joint[i]));
+        return -1;
+      }
+    }
+  }
+  for (int side = 0; side < 2; side++) {
+    int flap = joint[side], feather = joint[2 + side];
+    if (m->jnt_bodyid[flap] != m->jnt_bodyid[feather] || flap > feather) {
+      mju_warning(DRIVE_PLUGIN ": config 'flap' and 'feather': the %s actuators ('%s', '%s')"
+                  " must drive the flapping joint and then the feathering joint of one wing",
+                  side ? "right" : "left", mj_id2name(m, mjOBJ_ACTUATOR, act[side]),
+                  mj_id2name(m, mjOBJ_ACTUATOR, act[2 + side]));
+      return -1;
+    }
+  }
+  int left = m->jnt_bodyid[joint[0]], right = m->jnt_bodyid[joint[1]];
+  if (left == right || !(m->body_pos[3 * left + 1] > m->body_pos[3 * right + 1])) {
+    mju_warning(DRIVE_PLUGIN ": config 'flap' and 'feather' name the left wing first: its"
+                " body ('%s') must lie on the +y side of the right one's ('%s')",
+                mj_id2name(m, mjOBJ_BODY, left), mj_id2name(m, mjOBJ_BODY, right));
+    return -1;
+  }
+  return 0;
+}
+
 // The flapping and feathering actuators ("flap", "feather"), their joints'
 // addresses and the feathering range; 0, or -1 with a warning.
 static int read_joints(const mjModel* m, int instance, Drive* drive) {
@@ -41,6 +86,7 @@ static int read_joints(const mjModel* m, int instance, Drive* drive) {
                      drive->feather_act)) {
     return -1;
   }
+  if (check_wings(m, drive)) return -1;
   int feather_joint = m->actuator_trnid[2 * drive->feather_act[0]];
   drive->feather_low = m->jnt_range[2 * feather_joint];
   drive->feather_high = m->jnt_range[2 * feather_joint + 1];
@@ -186,10 +232,10 @@ static int read_limits(const mjModel* m, int instance, Drive* drive) {
   return 0;
 }
 
-// The number of points of config "targets" (numbers / 3), or 0 without it.
+// The number of points of config "targets" (numbers / 3), or 0 without it
+// (silent: init checks the config).
 int count_targets(const mjModel* m, int instance) {
-  double buffer[3 * MAX_TARGETS + 1];
-  int n = config_numbers(m, instance, DRIVE_PLUGIN, "targets", buffer, 3 * MAX_TARGETS + 1);
+  int n = config_peek(m, instance, "targets", NULL, 0);
   return n > 0 && n % 3 == 0 && n <= 3 * MAX_TARGETS ? n / 3 : 0;
 }
 
@@ -205,9 +251,8 @@ static int read_course(const mjModel* m, int instance, Drive* drive) {
     return -1;
   }
   if (text && text[0]) {
-    double buffer[3 * MAX_TARGETS + 1];
-    int n = config_numbers(m, instance, DRIVE_PLUGIN, "targets", buffer, 3 * MAX_TARGETS + 1);
-    if (n < 0) return -1;
+    int n = config_peek(m, instance, "targets", NULL, 0);
+    if (n < 0) return config_numbers(m, instance, DRIVE_PLUGIN, "targets", NULL, 0);  // warns
     if (n < 3 || n % 3 != 0 || n > 3 * MAX_TARGETS) {
       mju_warning(DRIVE_PLUGIN ": config 'targets' must hold 1 to %d points of 3 numbers"
                   " x y z (m), got %d numbers", MAX_TARGETS, n);

@@ -79,6 +79,14 @@ static int read_keyframes(const mjModel* m, int instance, double* table) {
       return -1;
     }
   }
+  double closest = table[0] + 1 - table[2 * (n - 1)];  // the last to the next wingbeat's first
+  for (int i = 1; i < n; i++) closest = fmin(closest, table[2 * i] - table[2 * i - 2]);
+  if (closest < MIN_PHASE_STEP) {
+    mju_warning(DRIVE_PLUGIN ": config 'keyframes': phases must lie at least %g of a wingbeat"
+                " apart, the last from the first one's next too (got %g)", MIN_PHASE_STEP,
+                closest);
+    return -1;
+  }
   return n;
 }
 

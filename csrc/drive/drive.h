@@ -165,6 +165,7 @@ typedef struct {
 } Drive;
 
 #define MAX_KEYFRAMES 1000  // papilio.morphology.MAX_TABLE_ROWS
+#define MIN_PHASE_STEP 1e-6  // papilio.flapping.MIN_PHASE_STEP, of a wingbeat
 
 // The kind (OUT_*, or NKIND for the abdomen) of an output and its side: 0 left,
 // 1 right, -1 both wings (or the body).

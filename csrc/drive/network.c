@@ -186,12 +186,8 @@ static int network_ranges(const mjModel* m, int instance, Drive* drive) {
 // -1 with a warning.
 static int check_weights(const mjModel* m, int instance, const Drive* drive) {
   if (!config_given(m, instance, "weights")) return 0;
-  double* buffer = malloc((drive->nweight + 1) * sizeof(double));
-  int got = buffer ? config_numbers(m, instance, DRIVE_PLUGIN, "weights", buffer,
-                                    drive->nweight + 1)
-                   : -1;
-  free(buffer);
-  if (got < 0) return -1;
+  int got = config_peek(m, instance, "weights", NULL, 0);
+  if (got < 0) return config_numbers(m, instance, DRIVE_PLUGIN, "weights", NULL, 0);  // warns
   if (got != drive->nweight) {
     mju_warning(DRIVE_PLUGIN ": config 'weights' must hold %d numbers for this network,"
                 " got %d", drive->nweight, got);

@@ -59,7 +59,8 @@ static int drive_nstate(const mjModel* m, int instance) {
   if (strcmp(network, "paper") == 0) return STATE_WEIGHTS + 25 + course;
   if (strcmp(network, "external") == 0) return STATE_WEIGHTS + NEXTERNAL + course;
   double sizes[MAX_LAYERS + 1];
-  int n = config_numbers(m, instance, DRIVE_PLUGIN, "layers", sizes, MAX_LAYERS + 1), nweight = 0;
+  int n = config_peek(m, instance, "layers", sizes, MAX_LAYERS + 1), nweight = 0;
+  if (n > MAX_LAYERS + 1) n = 0;  // init refuses it
   for (int l = 1; l < n; l++) {
     if (sizes[l - 1] >= 1 && sizes[l] >= 1 && sizes[l - 1] <= MAX_UNITS &&
         sizes[l] <= MAX_UNITS) {
@@ -88,11 +89,11 @@ static void drive_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_dat
   int nweight = n - STATE_WEIGHTS - 4 * ntarget;
   for (int i = 0; i < n; i++) plugin_state[i] = 0;
   if (nweight > 0 && mj_getPluginConfig(m, instance, "weights")) {
-    config_numbers(m, instance, DRIVE_PLUGIN, "weights", plugin_state + STATE_WEIGHTS, nweight);
+    config_peek(m, instance, "weights", plugin_state + STATE_WEIGHTS, nweight);
   }
   if (ntarget) {
-    config_numbers(m, instance, DRIVE_PLUGIN, "targets",
-                   plugin_state + STATE_WEIGHTS + nweight + ntarget, 3 * ntarget);
+    double* points = plugin_state + STATE_WEIGHTS + nweight + ntarget;
+    config_peek(m, instance, "targets", points, 3 * ntarget);
   }
   const char* network = mj_getPluginConfig(m, instance, "network");
   if (network && strcmp(network, "external") == 0 && nweight == NEXTERNAL) {

@@ -189,7 +189,8 @@ def with_drive(butterfly: model.ButterflyModel, config: dict[str, str],
     try:
         compiled = spec.compile()
     except ValueError as error:
-        raise DriveError(f"papilio.drive refused its config: {error}") from None
+        raise DriveError(f"papilio.drive refused its config: {model.compile_reason(error)}"
+                         ) from None
     return dataclasses.replace(butterfly, spec=spec, model=compiled)
 
 

@@ -365,13 +365,21 @@ def _joint_inertia(model: mujoco.MjModel, dofs: list[int]) -> np.ndarray:
     return mass_matrix[dofs, dofs]
 
 
+def compile_reason(error: ValueError) -> str:
+    """MuJoCo's compile error on one line, each of its lines once. MuJoCo 4.0 appends
+    the last warning that a plugin's init gave twice (user_model.cc, in its longjmp
+    branch and again in its catch); papilio's plugins give each message once."""
+    lines = [" ".join(line.split()) for line in str(error).splitlines()]
+    return " ".join(dict.fromkeys(line for line in lines if line))
+
+
 def _compile(spec: mujoco.MjSpec) -> mujoco.MjModel:
     """spec compiled; raises ModelError with MuJoCo's reason (a mass, inertia or mesh it
     refuses) on one line."""
     try:
         return spec.compile()
     except ValueError as error:
-        raise ModelError(f"MuJoCo cannot compile the butterfly ({' '.join(str(error).split())}):"
+        raise ModelError(f"MuJoCo cannot compile the butterfly ({compile_reason(error)}):"
                          " check the [butterfly] masses and lengths") from None
 
 

@@ -267,9 +267,11 @@ def test_a_plate_in_a_steady_stream_feels_the_configured_coefficients(geom, extr
 
 
 def test_the_default_coefficients_are_dickinson_lehmann_sane_1999():
-    angle = np.array([0.0, 45.0, 90.0])
+    angle = np.array([2.0, 45.0, 90.0])  # above the zero-lift blend
     np.testing.assert_allclose(aero_reference.lift_coefficient(angle),
                                0.225 + 1.58 * np.sin(np.radians(2.13 * angle - 7.20)))
+    np.testing.assert_allclose(aero_reference.drag_coefficient(0.0),
+                               1.92 - 1.55 * np.cos(np.radians(-9.82)))
     np.testing.assert_allclose(aero_reference.drag_coefficient(angle),
                                1.92 - 1.55 * np.cos(np.radians(2.04 * angle - 9.82)))
     assert aero.AeroParams().lift_coefficients == (0.225, 1.58, 2.13, 7.20)
@@ -564,3 +566,36 @@ def test_the_butterflys_added_mass_exceeds_its_wings_mass_and_is_refused():
     params = dataclasses.replace(config.aero, added_mass=True)
     with pytest.raises(butterfly_model.ModelError, match="added mass of the wing"):
         butterfly_model.build(config.butterfly, aero_params=params)
+
+
+def test_lift_goes_to_zero_at_zero_incidence_and_is_continuous():
+    """Dickinson 1999's formula gives C_L(0) = 0.027; a two-sided sheet's lift changes side
+    with v . n, so the plugin blends it to zero below about 1 deg, ending on a knot of its
+    table. On an edge-on plate it then gives no lift, on either side of v . n = 0."""
+    from papilio.physics import coefficients
+    assert coefficients.dickinson_lift(0.0) == pytest.approx(0.02697, abs=1e-5)
+    angle = np.linspace(0.0, 3.0, 3001)
+    flown = aero_reference.lift_coefficient(angle)
+    assert flown[0] == 0.0
+    assert np.abs(np.diff(flown)).max() < 1e-4  # no jump: steps of 1e-3 deg
+    above = angle >= coefficients.ZERO_LIFT_BLEND_DEG
+    np.testing.assert_array_equal(flown[above], coefficients.dickinson_lift(angle[above]))
+    np.testing.assert_allclose(coefficients.SETS["dickinson1999"].lift_coefficient(angle),
+                               flown, rtol=0, atol=1e-15)
+    # a set whose C_L(0) is 0 is left as its formula
+    normal = coefficients.SETS["normal_force"]
+    np.testing.assert_array_equal(normal.lift_coefficient(angle),
+                                  coefficients.dickinson_lift(angle, normal.lift))
+
+
+@pytest.mark.parametrize("tilt", [1e-15, -1e-15, 0.5, -0.5])
+def test_a_plate_almost_edge_on_feels_a_lift_that_shrinks_with_its_angle(tilt):
+    """A plate pitched by tilt degrees in a stream: lift q dA C_L(|tilt|) as flown, none
+    at a rounding-sized tilt (without the blend: q dA C_L(0), 5.5e-4 N here)."""
+    speed = 2.0
+    q = 0.5 * RHO * speed**2 * PLATE_AREA
+    _, panels = _plate_in_wind(BOX_PLATE, "", tilt, speed)
+    lift = np.linalg.norm(panels.lift.sum(axis=0))
+    expected = q * float(aero_reference.lift_coefficient(abs(tilt)))
+    assert lift == pytest.approx(expected, rel=1e-9, abs=1e-15)
+    assert lift < 1e-12 or abs(tilt) > 1e-10

@@ -98,3 +98,22 @@ def test_fly_with_the_swallowtail_preset(tmp_path):
     assert run.preset == "swallowtail" and run.aero.model == "quasisteady"
     assert run.flight.initial_velocity_m_s[0] == 1.5
     assert math.isclose(run.flapping.frequency_hz, 10.0)
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_the_swallowtail_flaps_symmetrically_to_rounding(fast):
+    """Level at 1.5 m/s its wings start edge-on to the flow. Flapping alone, both sides
+    move as mirror images to rounding over the first millisecond (before C_L was blended
+    to zero at zero incidence, the flight drifted sideways by 2.2e-8 m in it, fast mode).
+    Later the flight's roll grows the rounding, as in ooe2009: about 1e-10 m by 20 ms."""
+    from papilio.config import factory
+    from papilio.config import fast as fast_mode
+    run = config.from_dict({"preset": "swallowtail", "flight": {"duration_s": 1e-3}})
+    if fast:
+        run = fast_mode.apply(run)
+    butterfly, curve = factory.build(run)
+    record = factory.flights_of(run, butterfly, curve).run(1)
+    bound = 1e-14 if fast else 1e-11  # the paper's dt: 4.8e-12 m (ooe2009's 1.2e-12)
+    assert np.abs(record.com_m[0, :, 1]).max() < bound
+    assert np.abs(record.feather_rad[0, :, 0] - record.feather_rad[0, :, 1]).max() < 1e-12
+    assert np.abs(record.flap_rad[0, :, 0] - record.flap_rad[0, :, 1]).max() < 1e-12

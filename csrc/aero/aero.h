@@ -96,6 +96,13 @@
 #define DEFAULT_CD 2.2
 #define DEFAULT_CROT (0.5 * mjPI)
 #define TABLE_N 1024    // cubic pieces of C_L and C_D over t = tan(a/2) in [0, 1]
+// Below an angle of attack, C_L is blended linearly to zero at a = 0
+// (papilio.coefficients.ZERO_LIFT_BLEND_DEG): a two-sided sheet's lift changes
+// side with v . n, so a formula with C_L(0) != 0 would jump there, and turn the
+// rounding of v . n on a panel that lies edge-on into a force.
+// The blend ends on the table's 9th knot, a = 2 atan(9 / TABLE_N) = 1.007 deg, so
+// that no piece spans its corner.
+#define ZERO_LIFT_BLEND_KNOT 9
 #define NSLOT_STATE 12  // plugin_state per geom (added mass): v, w, dv/dt, dw/dt
 #define NMOMENTUM_STATE 15  // plugin_state of momentum_hold: this step's and the last's
 

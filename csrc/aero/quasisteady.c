@@ -10,10 +10,15 @@
 
 // The coefficient tables: C(a(t)), a = 2 atan(t), as TABLE_N cubic Hermite
 // pieces from the formulas' values and slopes at the knots, each stored as
-// its polynomial in x = t * TABLE_N - i in [0, 1].
+// its polynomial in x = t * TABLE_N - i in [0, 1]. C_L goes to zero at a = 0:
+// C_L(a) - C_L(0) (1 - a / blend) on the pieces below the blend's knot
+// (ZERO_LIFT_BLEND_KNOT, aero.h), whose end slopes carry the blend's.
 void build_table(double* table, const double l[4], const double d[4]) {
   const double h = 1.0 / TABLE_N, deg = 180.0 / mjPI;
+  const double lift0 = l[0] + l[1] * sin(-l[3] / deg);  // the formula's C_L(0)
+  const double blend = 2 * atan(ZERO_LIFT_BLEND_KNOT * h);
   double value[2][TABLE_N + 1], slope[2][TABLE_N + 1];  // d/dx, per piece
+  double blend_value[ZERO_LIFT_BLEND_KNOT + 1], blend_slope[ZERO_LIFT_BLEND_KNOT + 1];
   for (int i = 0; i <= TABLE_N; i++) {
     double t = i * h, a = 2 * atan(t), da_dx = 2 / (1 + t * t) * h;
     double phase_l = (l[2] * a * deg - l[3]) / deg, phase_d = (d[2] * a * deg - d[3]) / deg;
@@ -21,10 +26,18 @@ void build_table(double* table, const double l[4], const double d[4]) {
     slope[0][i] = l[1] * l[2] * cos(phase_l) * da_dx;
     value[1][i] = d[0] - d[1] * cos(phase_d);
     slope[1][i] = d[1] * d[2] * sin(phase_d) * da_dx;
+    if (i <= ZERO_LIFT_BLEND_KNOT) {
+      blend_value[i] = lift0 * (1 - a / blend);
+      blend_slope[i] = -lift0 / blend * da_dx;
+    }
   }
   for (int i = 0; i < TABLE_N; i++) {
     for (int c = 0; c < 2; c++) {
       double f0 = value[c][i], f1 = value[c][i + 1], m0 = slope[c][i], m1 = slope[c][i + 1];
+      if (c == 0 && lift0 != 0 && i < ZERO_LIFT_BLEND_KNOT) {
+        f0 -= blend_value[i], f1 -= blend_value[i + 1];
+        m0 -= blend_slope[i], m1 -= blend_slope[i + 1];
+      }
       double* p = table + 8 * i + 4 * c;
       p[0] = f0;
       p[1] = m0;

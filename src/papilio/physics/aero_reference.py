@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from papilio.physics import strips as sheet_strips
+from papilio.physics.coefficients import ZERO_LIFT_BLEND_DEG
 
 THIN_RATIO = 0.1
 """A box whose smallest half-size is at most this times the middle one is a plate."""
@@ -211,9 +212,13 @@ def strip_table(model: mujoco.MjModel, data: mujoco.MjData, nstrip: int,
 
 
 def lift_coefficient(angle_deg, coefficients=(0.225, 1.58, 2.13, 7.20)):
-    """C_L = l0 + l1 sin(l2 a - l3) at angles of attack angle_deg (degrees)."""
+    """C_L = l0 + l1 sin(l2 a - l3) at angles of attack angle_deg (degrees, in [0, 90]),
+    blended to zero at 0 deg within ZERO_LIFT_BLEND_DEG as the plugin flies it."""
     l0, l1, l2, l3 = coefficients
-    return l0 + l1 * np.sin(np.radians(l2 * np.asarray(angle_deg) - l3))
+    angle = np.asarray(angle_deg, dtype=float)
+    lift0 = l0 + l1 * np.sin(np.radians(-l3))
+    blend = lift0 * np.clip(1.0 - angle / ZERO_LIFT_BLEND_DEG, 0.0, 1.0)
+    return l0 + l1 * np.sin(np.radians(l2 * angle - l3)) - blend
 
 
 def drag_coefficient(angle_deg, coefficients=(1.92, 1.55, 2.04, 9.82)):

@@ -30,10 +30,31 @@ LAMINAR_FRICTION = 2.66
 2015, computes the same)."""
 
 
+ZERO_LIFT_BLEND_DEG = math.degrees(2 * math.atan(9 / 1024))  # 1.007
+"""Below this angle of attack, deg, the lift of a set whose formula gives C_L(0) != 0
+(Dickinson et al. 1999's gives 0.027: its fit crosses zero at -0.46 deg) is blended
+linearly to zero at 0 deg, as the plugin flies it. A two-sided sheet's lift changes
+side with the sign of v . n, so without the blend it would jump by 2 C_L(0) q dA
+there, and a panel lying edge-on would turn the rounding of v . n (1e-17 m/s) into a
+force. Assumption: the width, about 1 deg, put on a knot of the plugin's C_L table
+(t = tan(a/2) = 9/1024) so that none of its cubic pieces spans the blend's corner."""
+
+
 def dickinson_lift(angle_deg, coefficients=DICKINSON_1999_LIFT):
-    """C_L = l0 + l1 sin(l2 a - l3) at angles of attack angle_deg (degrees)."""
+    """C_L = l0 + l1 sin(l2 a - l3) at angles of attack angle_deg (degrees): the
+    formula alone (flown_lift gives what the plugin flies)."""
     l0, l1, l2, l3 = coefficients
     return l0 + l1 * np.sin(np.radians(l2 * np.asarray(angle_deg, dtype=float) - l3))
+
+
+def flown_lift(angle_deg, coefficients=DICKINSON_1999_LIFT):
+    """C_L as the plugin flies it at angles of attack angle_deg in [0, 90] (degrees):
+    the formula, less C_L(0) (1 - a / ZERO_LIFT_BLEND_DEG) below the blend, so that
+    it is 0 at 0 deg."""
+    angle = np.asarray(angle_deg, dtype=float)
+    lift0 = float(dickinson_lift(0.0, coefficients))
+    blend = lift0 * np.clip(1.0 - angle / ZERO_LIFT_BLEND_DEG, 0.0, 1.0)
+    return dickinson_lift(angle, coefficients) - blend
 
 
 def dickinson_drag(angle_deg, coefficients=DICKINSON_1999_DRAG):
@@ -68,7 +89,8 @@ class CoefficientSet:
     source: str
 
     def lift_coefficient(self, angle_deg):
-        return dickinson_lift(angle_deg, self.lift)
+        """C_L at angle_deg in [0, 90] deg, as the plugin flies it (flown_lift)."""
+        return flown_lift(angle_deg, self.lift)
 
     def drag_coefficient(self, angle_deg):
         return dickinson_drag(angle_deg, self.drag)

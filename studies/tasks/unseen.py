@@ -1,12 +1,13 @@
 """A waypoints network on courses it never saw: success rate and miss distance.
 
 Flies an optimize run's best network over COURSES random courses drawn from
-another seed than its training courses (papilio.flight.course.draws), on the compiled
-path with the run's own settings and, as a check of how much the result
-depends on the numerics, on the Python path (the same flight to rounding) and
-on the compiled path at the paper's dt (the run's servos); a course counts as done when all its
-points are passed, each within the task's radius. The miss distance of a course
-is the closest approach to the first point it did not pass (0 when done).
+another seed than its training courses (papilio.flight.course.draws), on the
+compiled path with the run's own settings and, as a check of how much the result
+depends on the numerics, on the Python path (the same flight to rounding at its
+start, which a turning flight then grows: studies/path_divergence.py) and on the
+compiled path at the paper's dt (the run's servos); a course counts as done when
+all its points are passed, each within the task's radius. The miss distance of a
+course is the closest approach to the first point it did not pass (0 when done).
 
     .venv/bin/python studies/tasks/unseen.py RUN_DIR [--seed 1000] [--courses 20] [--json F]
 """

@@ -309,6 +309,71 @@ def test_random_courses_keep_their_legs_turns_and_climbs():
     np.testing.assert_array_equal(course.draws(seed=0, count=200, points=4), drawn)
 
 
+@pytest.mark.parametrize("shape", [course.CourseShape(), course.WIDE])
+def test_a_course_shape_bounds_the_legs_turns_and_climbs_it_draws(shape):
+    drawn = course.draws(seed=3, count=300, points=5, shape=shape)
+    steps = np.diff(np.concatenate([np.zeros((300, 1, 3)), drawn], axis=1), axis=1)
+    flat = np.linalg.norm(steps[..., :2], axis=2)
+    assert flat.min() >= shape.leg_m[0] and flat.max() <= shape.leg_m[1]
+    assert np.abs(steps[..., 2]).max() <= shape.climb_m
+    unit = steps[..., :2] / flat[..., None]
+    turns = np.degrees(np.arccos(np.clip(np.sum(unit[:, 1:] * unit[:, :-1], axis=2), -1, 1)))
+    assert turns.max() <= shape.turn_deg + 1e-6 and turns.max() > 0.9 * shape.turn_deg
+    assert np.abs(steps[..., 2]).max() > 0.9 * shape.climb_m
+    assert flat.max() - flat.min() > 0.9 * (shape.leg_m[1] - shape.leg_m[0])
+
+
+def test_the_default_course_shape_draws_the_courses_of_before():
+    """Runs trained on task.training_courses before the course_* keys keep their courses."""
+    run = config.from_dict({"task": {"name": "waypoints", "targets_m": [[0.5, 0, 0]] * 4,
+                                     "training_courses": 8}})
+    assert run.task.course_shape == course.CourseShape((0.4, 0.6), 90.0, 0.05)
+    rng = np.random.default_rng(0)
+    by_hand = []
+    for _ in range(8):  # the drawing as it was written before the shape existed
+        heading, position, points = 0.0, np.zeros(3), []
+        for i in range(4):
+            if i:
+                heading += math.radians(rng.uniform(-90.0, 90.0))
+            leg = rng.uniform(0.4, 0.6)
+            position = position + [leg * math.cos(heading), leg * math.sin(heading),
+                                   rng.uniform(-0.05, 0.05)]
+            points.append(position)
+        by_hand.append(points)
+    np.testing.assert_array_equal(run.task.training_points(), np.array(by_hand))
+
+
+def test_the_course_keys_draw_the_training_courses_and_are_checked():
+    wide = {"name": "waypoints", "targets_m": [[0.5, 0, 0]] * 4, "training_courses": 4,
+            "course_leg_m": [0.3, 1.5], "course_turn_deg": 180.0, "course_climb_m": 0.5}
+    run = config.from_dict({"task": wide})
+    assert run.task.course_shape == course.WIDE
+    np.testing.assert_array_equal(run.task.training_points(),
+                                  course.draws(0, 4, 4, course.WIDE))
+    for key, value, message in [
+            ("course_leg_m", [1.0, 0.5], "task.course_leg_m must be .low, high. with low <= high"),
+            ("course_leg_m", [0.0, 0.5], "task.course_leg_m"),
+            ("course_turn_deg", 181.0, "task.course_turn_deg must be a number in .0, 180."),
+            ("course_climb_m", -0.1, "task.course_climb_m")]:
+        with pytest.raises(config.ConfigError, match=message):
+            config.from_dict({"task": dict(wide, **{key: value})})
+
+
+def test_the_waypoints_env_draws_its_episodes_courses_with_the_configs_shape():
+    from papilio import env as papilio_env
+    run = papilio_env.run_config_for("waypoints")
+    run = dataclasses.replace(run, task=dataclasses.replace(
+        run.task, course_leg_m=(1.2, 1.5), course_turn_deg=180.0, course_climb_m=0.5))
+    env = papilio_env.ButterflyVectorEnv(4, "waypoints", run_config=run)
+    env.reset(seed=0)
+    points = env._points()  # the courses the episodes fly, (4, K, 3)
+    env.close()
+    steps = np.diff(np.concatenate([np.zeros((4, 1, 3)), points], axis=1), axis=1)
+    legs = np.linalg.norm(steps[..., :2], axis=2)
+    assert legs.min() >= 1.2 and legs.max() <= 1.5
+    assert np.abs(steps[..., 2]).max() > 0.05  # beyond the default shape's climbs
+
+
 def test_a_course_passed_before_a_failure_in_the_same_chunk_counts_on_both_paths():
     """Flapping only (one 1 s chunk on the Python path), the body over 1.6 m/s at
     0.024 s (a numerical end), the point passed at 0.0034 s, before it: both

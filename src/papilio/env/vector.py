@@ -196,7 +196,8 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         and start state (reset(options=...)) in place of its draws."""
         start = self.task.episode_start(self.np_random, len(ids), self.ntarget,
                                         self.fixed_course, flight=self.run_config.flight,
-                                        spread_m_s=self.start_spread_m_s)
+                                        spread_m_s=self.start_spread_m_s,
+                                        shape=self.run_config.task.course_shape)
         given = self._reset_options(options or {}, len(ids))
         points = given.get("targets_m", start.points_m)
         velocity = given.get("velocity_m_s", start.velocity_m_s)

@@ -123,25 +123,44 @@ CLIMB_M = 0.05
 """A random course's points rise or fall by up to this much from one to the next, m."""
 
 
-def draw(rng: np.random.Generator, points: int = 4) -> np.ndarray:
-    """(points, 3) a random course from the start, m: legs of LEG_M, each turning
-    by up to TURN_DEG from the one before (the first straight ahead, x), rising
-    or falling by up to CLIMB_M."""
+@dataclasses.dataclass(frozen=True)
+class CourseShape:
+    """How a random course is drawn (papilio.tasks.registry.TaskParams' course_* keys)."""
+
+    leg_m: tuple[float, float] = LEG_M
+    """Range of its leg lengths, m."""
+    turn_deg: float = TURN_DEG
+    """Each leg turns by up to this much from the one before, left or right, deg."""
+    climb_m: float = CLIMB_M
+    """Each point rises or falls by up to this much from the one before, m."""
+
+
+WIDE = CourseShape(leg_m=(0.3, 1.5), turn_deg=180.0, climb_m=0.5)
+"""Courses an artist would draw: legs of 0.3-1.5 m, turns up to 180 deg, climbs and
+descents up to 0.5 m a leg (a flower well above or below the start)."""
+
+
+def draw(rng: np.random.Generator, points: int = 4, shape: CourseShape = CourseShape()
+         ) -> np.ndarray:
+    """(points, 3) a random course from the start, m: legs of shape.leg_m, each turning
+    by up to shape.turn_deg from the one before (the first straight ahead, x), rising
+    or falling by up to shape.climb_m."""
     heading, position, out = 0.0, np.zeros(3), []
     for i in range(points):
         if i:
-            heading += math.radians(rng.uniform(-TURN_DEG, TURN_DEG))
-        leg = rng.uniform(*LEG_M)
+            heading += math.radians(rng.uniform(-shape.turn_deg, shape.turn_deg))
+        leg = rng.uniform(*shape.leg_m)
         position = position + [leg * math.cos(heading), leg * math.sin(heading),
-                               rng.uniform(-CLIMB_M, CLIMB_M)]
+                               rng.uniform(-shape.climb_m, shape.climb_m)]
         out.append(position)
     return np.array(out)
 
 
-def draws(seed: int, count: int, points: int = 4) -> np.ndarray:
+def draws(seed: int, count: int, points: int = 4, shape: CourseShape = CourseShape()
+          ) -> np.ndarray:
     """(count, points, 3) count random courses drawn from seed, m."""
     rng = np.random.default_rng(seed)
-    return np.stack([draw(rng, points) for _ in range(count)])
+    return np.stack([draw(rng, points, shape) for _ in range(count)])
 
 
 class Progress:

@@ -77,6 +77,20 @@ class TaskParams:
             " targets_m alone; 0: targets_m. A flight or a replay flies targets_m.")
     course_seed: int = param(0, unit="", bounds="[0, inf)", source="Assumption",
                              doc="The seed of those random courses.")
+    course_leg_m: tuple[float, float] = param(
+        course.LEG_M, unit="m", bounds="(0, 1e3]",
+        source="Assumption: a few body lengths more than the 0.1 m radius",
+        doc="The range [low, high] of a random course's leg lengths (training courses and"
+            " the env's episodes; papilio.flight.course.WIDE: 0.3-1.5).")
+    course_turn_deg: float = param(
+        course.TURN_DEG, unit="deg", bounds="[0, 180]",
+        source="Assumption: the 90 deg turn of a course target",
+        doc="A random course's legs turn by up to this much from the one before, left or"
+            " right (WIDE: 180).")
+    course_climb_m: float = param(
+        course.CLIMB_M, unit="m", bounds="[0, 1e3]", source="Assumption",
+        doc="A random course's points rise or fall by up to this much from the one before"
+            " (WIDE: 0.5).")
     training_starts: int = param(
         0, unit="", bounds=f"[0, {MAX_TRAINING}]", source="Assumption: none",
         doc="An optimisation scores each candidate by its mean H over this many starts, each"
@@ -99,6 +113,10 @@ class TaskParams:
             raise TaskError(f"task.name: unknown task {self.name!r}; choose one of:"
                             f" {', '.join(NAMES)}")
         parameters.check(self, self.SECTION, TaskError)
+        low, high = self.course_leg_m
+        if low > high:
+            raise TaskError(f"task.course_leg_m must be [low, high] with low <= high, got"
+                            f" [{low:g}, {high:g}]")
         if self.name == "waypoints":
             try:
                 self.course.validate()
@@ -113,6 +131,12 @@ class TaskParams:
         """The course of the targets."""
         return course.Course(tuple(tuple(float(v) for v in p) for p in self.targets_m),
                              self.radius_m)
+
+    @property
+    def course_shape(self) -> course.CourseShape:
+        """How its random courses are drawn."""
+        return course.CourseShape(tuple(map(float, self.course_leg_m)),
+                                  float(self.course_turn_deg), float(self.course_climb_m))
 
     @property
     def flies_course(self) -> bool:

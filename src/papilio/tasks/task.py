@@ -118,10 +118,12 @@ class Task:
 
     def episode_start(self, rng: np.random.Generator, count: int, points: int = 0,
                       fixed_m: np.ndarray | None = None, flight: FlightParams | None = None,
-                      spread_m_s: float = 0.0) -> Start:
+                      spread_m_s: float = 0.0, shape: course_.CourseShape = course_.CourseShape()
+                      ) -> Start:
         """How count episodes start now: from the flight's own start, the body's
         initial velocity offset at random within spread_m_s where flight is given
-        (start_velocities); otherwise as the flight's."""
+        (start_velocities); otherwise as the flight's. (points, fixed_m and shape: the
+        course of a task that flies one.)"""
         return Start(velocity_m_s=self._velocities(rng, count, flight, spread_m_s))
 
     @staticmethod
@@ -228,12 +230,13 @@ class WaypointsTask(Task):
 
     def episode_start(self, rng: np.random.Generator, count: int, points: int = 0,
                       fixed_m: np.ndarray | None = None, flight: FlightParams | None = None,
-                      spread_m_s: float = 0.0) -> Start:
+                      spread_m_s: float = 0.0, shape: course_.CourseShape = course_.CourseShape()
+                      ) -> Start:
         """count episodes each on fixed_m ((K, 3), m) or else a random course of
-        points points (papilio.flight.course.draw), drawn first, and from the
-        flight's start as Task.episode_start."""
-        points_m = np.stack([fixed_m if fixed_m is not None else course_.draw(rng, points)
-                             for _ in range(count)])
+        points points drawn as shape says (papilio.flight.course.draw), drawn first, and
+        from the flight's start as Task.episode_start."""
+        points_m = np.stack([fixed_m if fixed_m is not None
+                             else course_.draw(rng, points, shape) for _ in range(count)])
         return Start(velocity_m_s=self._velocities(rng, count, flight, spread_m_s),
                      points_m=points_m)
 
@@ -243,7 +246,8 @@ class WaypointsTask(Task):
         None where training_courses is 0."""
         if not params.training_courses:
             return None
-        return course_.draws(params.course_seed, params.training_courses, len(params.targets_m))
+        return course_.draws(params.course_seed, params.training_courses, len(params.targets_m),
+                             params.course_shape)
 
     def progress(self, now: Snapshot) -> np.ndarray:
         """(n,) k + (1 - d / l) (papilio.tasks.fitness.course_progress), d the

@@ -108,7 +108,7 @@ def check_swallowtail_sources(block: Block, tmp_path: pathlib.Path) -> None:
 def check_gym_pycma(block: Block, tmp_path: pathlib.Path) -> None:
     """The pycma example, shortened to 2 generations of 4 candidates over 50 steps."""
     assert block.lang == "python"
-    short = block.text.replace("POPULATION, GENERATIONS, STEPS = 16, 40, 3000",
+    short = block.text.replace("POPULATION, GENERATIONS, STEPS = 16, 30, 3000",
                                "POPULATION, GENERATIONS, STEPS = 4, 2, 50")
     assert short != block.text
     exec(compile(short, block.where(), "exec"), {})

@@ -9,14 +9,14 @@ from papilio.env.rendering import (MARKER_M, VIEWER_FPS, Frames, add_course, has
 from papilio.env.single import ButterflyEnv
 from papilio.env.spec import (ACTIONS, COURSE_POINTS, DEFAULT_DURATION_S, ENVS, INFO_KEYS,
                               OBSERVATION_BOUNDS, REASONS, RESET_OPTIONS, STEP_LIMIT,
-                              TIME_ROUNDING_S, EnvError, checked_actions, episode_steps,
-                              run_config_for)
+                              STROKE_RATES, TIME_ROUNDING_S, EnvError, checked_actions,
+                              episode_steps, run_config_for)
 from papilio.env.vector import ButterflyVectorEnv
 from papilio.flight.params import FlightParams
 
 __all__ = ["ACTIONS", "COURSE_POINTS", "DEFAULT_DURATION_S", "ENVS", "INFO_KEYS", "MARKER_M",
-           "OBSERVATION_BOUNDS", "REASONS", "RESET_OPTIONS", "STEP_LIMIT", "TIME_ROUNDING_S",
-           "VIEWER_FPS", "ButterflyEnv", "ButterflyVectorEnv", "EnvError", "Frames",
+           "OBSERVATION_BOUNDS", "REASONS", "RESET_OPTIONS", "STEP_LIMIT", "STROKE_RATES",
+           "TIME_ROUNDING_S", "VIEWER_FPS", "ButterflyEnv", "ButterflyVectorEnv", "EnvError", "Frames",
            "add_course", "checked_actions", "episode_steps", "has_display", "quiet_mujoco",
            "register", "run_config_for"]
 

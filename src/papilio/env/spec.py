@@ -127,13 +127,23 @@ class EnvError(ValueError):
     """An environment cannot be made or used as asked; the message says what."""
 
 
+STROKE_RATES = {"stroke_amplitude_rate_per_s": 10.0, "stroke_offset_rate_deg_s": 400.0}
+"""The envs' limits on how fast an action may reshape the stroke: the fast mode's error
+bounds hold only with such limits (docs/guides/fast-mode.md); without them random or
+early policies blow up in the fast mode (7-10 of 16 linear CMA-ES candidates per
+generation, 2026-12-21). The amplitude factor's and the offset's whole ranges still fit
+in one 10 Hz wingbeat."""
+
+
 def run_config_for(task: str, preset: str = "swallowtail", duration_s: float = DEFAULT_DURATION_S,
                    use_fast: bool = True) -> config.RunConfig:
     """The RunConfig of an env: the preset, the task with its mlp's inputs (a
-    placeholder course for waypoints), the flight time, the fast mode's step."""
+    placeholder course for waypoints), the flight time, the stroke's rate limits
+    (STROKE_RATES), the fast mode's step."""
     if task not in ENVS.values():
         raise EnvError(f"unknown task {task!r}; the environments fly: {', '.join(ENVS.values())}")
-    table = {"preset": preset, "flight": {"duration_s": duration_s, "altitude_limit_m": 0.3},
+    table = {"preset": preset,
+             "flight": {"duration_s": duration_s, "altitude_limit_m": 0.3, **STROKE_RATES},
              "controller": {"flap_amplitude_range": [0.6, 1.6]}}
     table["task"] = {"name": task}
     if tasks.TASKS[task].course:

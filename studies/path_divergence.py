@@ -46,7 +46,8 @@ def fly(run_dir: pathlib.Path, duration_s: float, fast: bool,
         run_config.flight, duration_s=duration_s))
     if drawn is not None:
         seed, index = drawn
-        points = course.draws(seed, index + 1, len(run_config.task.targets_m))[index]
+        points = course.draws(seed, index + 1, len(run_config.task.targets_m),
+                              run_config.task.course_shape)[index]
         run_config = dataclasses.replace(run_config, task=dataclasses.replace(
             run_config.task, targets_m=tuple(tuple(map(float, p)) for p in points)))
     if fast:

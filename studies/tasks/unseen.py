@@ -39,7 +39,8 @@ def fly(run_dir: pathlib.Path, seed: int, count: int) -> dict:
     weights = optimization.load_weights(run_dir, run_config.controller)
     if seed == run_config.task.course_seed and run_config.task.training_courses:
         raise SystemExit(f"seed {seed} draws the run's own training courses: choose another")
-    points = course.draws(seed, count, len(run_config.task.targets_m))
+    points = course.draws(seed, count, len(run_config.task.targets_m),
+                          run_config.task.course_shape)
     toml = config.dumps(run_config)
     paper_dt = config.dumps(dataclasses.replace(run_config, flight=dataclasses.replace(
         run_config.flight, dt_s=fitness.PAPER_DT_S)))

@@ -51,6 +51,19 @@ def test_the_cruise_network_flies_level_for_ten_seconds(tmp_path):
     assert 0 < power["numerical_dissipation_w_kg"] < 0.1 * power["servo_positive_w_kg"]
 
 
+def test_the_follow_network_replays_its_flight_after_the_swaying_target(tmp_path):
+    """Its SOURCE's figures: the whole 3 s in the band, H 0.5090 on its own path."""
+    folder = networks.resolve("follow")
+    assert "papilio optimize --fast --config studies/tasks/follow.toml" in (
+        folder / "SOURCE").read_text()
+    out = tmp_path / "follow"
+    assert cli.main(["fly", "--weights", "follow", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / runs.SUMMARY).read_text())
+    assert summary["task"] == "follow" and summary["terminated"] == "time"
+    assert summary["H"] == pytest.approx(0.5090, abs=5e-4)
+    assert summary["follow"]["flown_s"] == pytest.approx(3.0)
+
+
 def test_a_preset_other_than_the_networks_own_is_refused(tmp_path, capsys):
     code = cli.main(["fly", "--preset", "ooe2009", "--weights", "cruise", "--out",
                      str(tmp_path / "x"), "--quiet"])
@@ -64,5 +77,5 @@ def test_an_unknown_network_names_the_shipped_ones(tmp_path, capsys):
     code = cli.main(["fly", "--weights", str(tmp_path / "missing"), "--out", str(tmp_path / "x"),
                      "--quiet"])
     assert code == 2
-    assert ("or a network shipped with papilio (cruise, cruise_2026_12_14)"
+    assert ("or a network shipped with papilio (cruise, cruise_2026_12_14, follow)"
             in capsys.readouterr().err)

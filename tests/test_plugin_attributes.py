@@ -55,6 +55,11 @@ def _drive_configs():
     yield drive.plugin_config(butterfly, curve, flight, mlp, np.zeros(mlp.nweight), "cruise",
                               cruise, points)
     yield drive.external(drive.plugin_config(butterfly, curve, flight), mlp)
+    moving = dataclasses.replace(points, interval_s=0.02)  # the follow task's two sources
+    yield drive.plugin_config(butterfly, curve, flight, mlp, np.zeros(mlp.nweight), "follow",
+                              course_=moving)
+    yield drive.plugin_config(butterfly, curve, flight, mlp, np.zeros(mlp.nweight), "follow",
+                              course_=moving, target_body=drive.TARGET_BODY)
     with_abdomen = config.from_dict({"preset": "swallowtail", "butterfly": {
         "abdomen_mass_kg": 1e-4}})
     butterfly, curve = factory.build(with_abdomen)

@@ -146,6 +146,21 @@ def test_the_task_studies_scripts_read_their_runs(tmp_path):
     assert (tmp_path / "gust.png").stat().st_size > 1000
 
 
+def test_the_follow_study_measures_the_shipped_network(tmp_path):
+    from papilio.control import networks
+    study = _load_task_study("follow")
+    result, tracks = study.fly(networks.resolve("follow"), seed=5, count=2)
+    for kind in ("sway", "wander"):
+        got, alone = result[kind]["python"], result[kind]["flapping_only"]
+        assert len(got["H"]) == 2 and got["mean_distance_m"] < alone["mean_distance_m"]
+        assert 0 <= got["time_within_100mm"] <= got["time_within_200mm"] <= 1
+        # the compiled path's flights part from the Python path's by rounding, which a
+        # turning flight grows (docs/guides/tasks.md): both follow better than none
+        assert min(got["mean_H"], result[kind]["compiled_mean_H"]) > 2 * alone["mean_H"]
+    study.plot(tracks, 0.02, tmp_path / "follow.png")
+    assert (tmp_path / "follow.png").stat().st_size > 1000
+
+
 def test_a_mirrored_waypoints_network_flies_the_gust_course(tmp_path):
     from papilio import cli
     run = tmp_path / "mirror"

@@ -29,12 +29,16 @@ def _snapshot(com=np.zeros((2, 3)), velocity=np.zeros((2, 3)), **course_):
 
 
 def test_the_registry_holds_one_instance_of_each_task():
-    assert list(registry.TASKS) == ["cruise", "waypoints", "gust"]
-    cruise, waypoints, gust = registry.TASKS.values()
+    assert list(registry.TASKS) == ["cruise", "waypoints", "gust", "follow"]
+    cruise, waypoints, gust, follow = registry.TASKS.values()
     assert isinstance(cruise, task.CruiseTask) and isinstance(waypoints, task.WaypointsTask)
     assert isinstance(gust, task.CruiseTask) and gust.gust and not cruise.gust
-    assert [t.fitness for t in registry.TASKS.values()] == ["cruise", "waypoints", "cruise"]
+    assert isinstance(follow, task.FollowTask)
+    assert [t.fitness for t in registry.TASKS.values()] == ["cruise", "waypoints", "cruise",
+                                                            "follow"]
     assert waypoints.course and not cruise.course and not gust.course
+    assert follow.course and follow.moving and not waypoints.moving
+    assert follow.inputs == waypoints.inputs
     assert cruise.inputs == signals.DEFAULT_INPUTS and cruise.outputs == signals.SHARED_OUTPUTS
     assert waypoints.inputs == task.BODY_INPUTS + task.TARGET_INPUTS
     assert gust.inputs == task.BODY_INPUTS and gust.outputs == task.PER_SIDE_OUTPUTS

@@ -239,15 +239,26 @@ int count_targets(const mjModel* m, int instance) {
   return n > 0 && n % 3 == 0 && n <= 3 * MAX_TARGETS ? n / 3 : 0;
 }
 
+// The course ("targets", "target_radius"), or one moving target: its path
+// ("target_interval") or a mocap body ("target_body"); 0, or -1 with a warning.
 static int read_course(const mjModel* m, int instance, Drive* drive) {
   const char* text = mj_getPluginConfig(m, instance, "targets");
   drive->ntarget = 0;
   drive->target_radius = 0.1;
-  if (config_exact(m, instance, DRIVE_PLUGIN, "target_radius", &drive->target_radius, 1, 0)) {
+  drive->target_interval = 0;
+  drive->target_mocap = -1;
+  if (config_exact(m, instance, DRIVE_PLUGIN, "target_radius", &drive->target_radius, 1, 0) ||
+      config_exact(m, instance, DRIVE_PLUGIN, "target_interval", &drive->target_interval, 1,
+                   0)) {
     return -1;
   }
   if (!(drive->target_radius > 0)) {
     mju_warning(DRIVE_PLUGIN ": config 'target_radius' must be > 0 m");
+    return -1;
+  }
+  if (!(drive->target_interval >= 0)) {
+    mju_warning(DRIVE_PLUGIN ": config 'target_interval' must be >= 0 s (0: a course of"
+                " points passed in order)");
     return -1;
   }
   if (text && text[0]) {
@@ -260,11 +271,42 @@ static int read_course(const mjModel* m, int instance, Drive* drive) {
     }
     drive->ntarget = n / 3;
   }
+  const char* body = mj_getPluginConfig(m, instance, "target_body");
+  if (body && body[0]) {
+    int id = mj_name2id(m, mjOBJ_BODY, body);
+    if (id < 0 || m->body_mocapid[id] < 0) {
+      mju_warning(DRIVE_PLUGIN ": config 'target_body': '%s' is not a mocap body (a body of"
+                  " the world's with mocap=\"true\")", body);
+      return -1;
+    }
+    if (drive->ntarget || drive->target_interval > 0) {
+      mju_warning(DRIVE_PLUGIN ": config 'target_body' is the target: give it without"
+                  " 'targets' and 'target_interval'");
+      return -1;
+    }
+    drive->target_mocap = m->body_mocapid[id];
+  }
+  if (drive->target_interval > 0 && !drive->ntarget) {
+    mju_warning(DRIVE_PLUGIN ": config 'target_interval' needs the moving target's path:"
+                " config 'targets'");
+    return -1;
+  }
   int observes = 0;
   for (int i = 0; i < drive->ninput; i++) observes |= drive->input[i] >= IN_TARGET_FORWARD;
-  if ((observes || drive->fitness == FIT_WAYPOINTS) && !drive->ntarget) {
-    mju_warning(DRIVE_PLUGIN ": the network's target inputs and fitness 'waypoints' need a"
-                " course: config 'targets'");
+  if ((observes || drive->fitness == FIT_WAYPOINTS || drive->fitness == FIT_FOLLOW) &&
+      !drive->ntarget && drive->target_mocap < 0) {
+    mju_warning(DRIVE_PLUGIN ": the network's target inputs and fitness 'waypoints' and"
+                " 'follow' need a target: config 'targets' (or 'target_body')");
+    return -1;
+  }
+  if (drive->fitness == FIT_WAYPOINTS && moving_target(drive)) {
+    mju_warning(DRIVE_PLUGIN ": fitness 'waypoints' needs a course of points to pass, not a"
+                " moving target ('target_interval', 'target_body'): use fitness 'follow'");
+    return -1;
+  }
+  if (drive->fitness == FIT_FOLLOW && !moving_target(drive)) {
+    mju_warning(DRIVE_PLUGIN ": fitness 'follow' needs a moving target: config"
+                " 'target_interval' with 'targets', or 'target_body'");
     return -1;
   }
   return 0;
@@ -292,8 +334,9 @@ Drive* drive_build(const mjModel* m, int instance) {
       read_limits(m, instance, drive)) {
     goto fail;
   }
-  static const char* kFitness[] = {"none", "literal", "corrected", "cruise", "waypoints"};
-  drive->fitness = config_choice(m, instance, DRIVE_PLUGIN, "fitness", kFitness, 5, FIT_NONE);
+  static const char* kFitness[] = {"none", "literal", "corrected", "cruise", "waypoints",
+                                   "follow"};
+  drive->fitness = config_choice(m, instance, DRIVE_PLUGIN, "fitness", kFitness, 6, FIT_NONE);
   if (drive->fitness < 0) goto fail;
   if (read_course(m, instance, drive)) goto fail;
   return drive;

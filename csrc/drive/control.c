@@ -48,16 +48,41 @@ static void external_commands(const Drive* drive, const mjtNum* state, Commands*
   }
 }
 
-// The next point of the course seen from the body: its direction (a unit vector
-// in the body frame) and distance, into value.
-static void observe_target(const Drive* drive, const mjtNum* qpos, const mjtNum* state,
-                           const double com[3], double* value) {
-  int next = (int)state[STATE_NEXT_TARGET];
-  if (next > drive->ntarget - 1) next = drive->ntarget - 1;
-  double to[3], seen[3], inverse[4];
-  const mjtNum* point = state + STATE_WEIGHTS + drive->nweight + drive->ntarget + 3 * next;
+// The target at time, relative to the start's centre of mass (world, m): the
+// course's next point; a moving target's path, linearly between its points
+// (papilio.flight.course.Course.target_at); or the mocap body "target_body".
+void target_at(const mjData* d, const Drive* drive, const mjtNum* state, double time,
+               double point[3]) {
+  if (drive->target_mocap >= 0) {
+    for (int j = 0; j < 3; j++) {
+      point[j] = d->mocap_pos[3 * drive->target_mocap + j] - state[STATE_COM0 + j];
+    }
+    return;
+  }
+  const mjtNum* points = state + STATE_WEIGHTS + drive->nweight + drive->ntarget;
+  int last = drive->ntarget - 1;
+  if (drive->target_interval > 0) {
+    double s = time / drive->target_interval, i = floor(s);
+    if (i < last) {
+      const mjtNum* a = points + 3 * (int)i;
+      double f = s - i;
+      for (int j = 0; j < 3; j++) point[j] = a[j] + (a[3 + j] - a[j]) * f;
+      return;
+    }
+  } else if (state[STATE_NEXT_TARGET] < last) {
+    last = (int)state[STATE_NEXT_TARGET];
+  }
+  for (int j = 0; j < 3; j++) point[j] = points[3 * last + j];
+}
+
+// The target seen from the body at time: its direction (a unit vector in the
+// body frame) and distance, into value.
+static void observe_target(const mjData* d, const Drive* drive, const mjtNum* state,
+                           double time, const double com[3], double* value) {
+  double point[3], to[3], seen[3], inverse[4];
+  target_at(d, drive, state, time, point);
   for (int j = 0; j < 3; j++) to[j] = state[STATE_COM0 + j] + point[j] - com[j];
-  mju_negQuat(inverse, qpos + drive->qpos_free + 3);
+  mju_negQuat(inverse, d->qpos + drive->qpos_free + 3);
   mju_rotVecQuat(seen, to, inverse);
   double distance = sqrt(seen[0] * seen[0] + seen[1] * seen[1] + seen[2] * seen[2]);
   double scale = 1.0 / fmax(distance, 1e-12);
@@ -91,7 +116,9 @@ static void observe(const mjData* d, const Drive* drive, const mjtNum* state, do
   value[IN_ROLL] = body_roll(qpos + drive->qpos_free + 3);
   value[IN_ROLL_RATE] = v[3];
   value[IN_YAW_RATE] = v[5];
-  if (drive->ntarget) observe_target(drive, qpos, state, com, value);
+  if (drive->ntarget || drive->target_mocap >= 0) {
+    observe_target(d, drive, state, time, com, value);
+  }
 }
 
 // The network's outputs on the inputs' values, mapped onto their ranges, into

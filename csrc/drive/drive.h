@@ -45,7 +45,15 @@
 // order; the plugin keeps the next point, the closest approach to it and when
 // each was passed, and the flight ends, that step counted, when it passes the
 // last one. The network may observe the next point's direction (a unit vector
-// in the body frame) and distance.
+// in the body frame) and distance. With "target_interval" the course is one
+// moving target instead, at point i at time i * target_interval, linearly in
+// between and held at the last point after it: the network observes it where
+// it is at each control period, no point is passed, and the flight never
+// completes; with "target_body", a mocap body, the target is wherever that
+// body is (a host, or a user dragging it in the viewer, moves it): read from
+// mjData's mocap_pos at each control period, and at each step for fitness
+// "follow", whose per-step term is dt / (1 + (d / target_radius)^2), d the
+// distance from the centre of mass to the target.
 // A flight starts at time 0, wherever the data is then: forward at time 0
 // restarts the bookkeeping there (a host that starts at another time gets the
 // step index since time 0 as its steps, and the network's first output at the
@@ -113,7 +121,7 @@ enum { FLYING = 0, LEFT_BAND = 1, NON_FINITE = 2, TOO_FAST = 3, COMPLETE = 4, NS
 #define MAX_TARGETS 256  // papilio.course.MAX_TARGETS
 enum { NET_NONE = 0, NET_PAPER, NET_MLP, NET_EXTERNAL };
 #define NEXTERNAL 6  // the external commands: feathering, offset, amplitude, left and right
-enum { FIT_NONE = 0, FIT_LITERAL, FIT_CORRECTED, FIT_CRUISE, FIT_WAYPOINTS };
+enum { FIT_NONE = 0, FIT_LITERAL, FIT_CORRECTED, FIT_CRUISE, FIT_WAYPOINTS, FIT_FOLLOW };
 enum { SHAPE_HOLD = 0, SHAPE_LINEAR };  // config "command_shape"
 enum { IN_PITCH = 0, IN_ALTITUDE, IN_FLAP, IN_FLAP_STATE, IN_FORWARD, IN_VERTICAL,
        IN_PITCH_RATE, IN_ROLL, IN_ROLL_RATE, IN_YAW_RATE, IN_TARGET_FORWARD, IN_TARGET_LEFT,
@@ -162,7 +170,14 @@ typedef struct {
   // the course: ntarget points (in plugin_state), 0: none
   int ntarget;
   double target_radius;
+  double target_interval;  // > 0: the course is one moving target's path ("target_interval", s)
+  int target_mocap;  // the mocap index of "target_body", or -1
 } Drive;
+
+// Whether the network's target is one moving target (a path or a mocap body), not a course.
+static inline int moving_target(const Drive* drive) {
+  return drive->target_interval > 0 || drive->target_mocap >= 0;
+}
 
 #define MAX_KEYFRAMES 1000  // papilio.morphology.MAX_TABLE_ROWS
 #define MIN_PHASE_STEP 1e-6  // papilio.flapping.MIN_PHASE_STEP, of a wingbeat
@@ -200,6 +215,8 @@ const double* run_network(Drive* drive, const mjtNum* w);
 void body_com(const Drive* drive, const mjtNum* qpos, double com[3]);
 double body_pitch(const mjtNum* quat);
 double body_roll(const mjtNum* quat);
+void target_at(const mjData* d, const Drive* drive, const mjtNum* state, double time,
+               double point[3]);
 void control(const mjModel* m, const mjData* d, const Drive* drive, mjtNum* state,
              double time);
 

@@ -89,8 +89,9 @@ static int step_status(const mjModel* m, const mjData* d, const Drive* drive) {
   return status;
 }
 
-// The fitness's term of a step whose centre of mass is com.
-static double step_term(const Drive* drive, const mjtNum* state, const double com[3]) {
+// The fitness's term of the step that ends at step, its centre of mass at com.
+static double step_term(const mjData* d, const Drive* drive, const mjtNum* state,
+                        const double com[3], double step) {
   double x = com[0] - state[STATE_COM0], y = com[2] - state[STATE_COM0 + 2];
   double term = 0.0;
   if (drive->fitness == FIT_LITERAL || drive->fitness == FIT_CORRECTED) {
@@ -103,6 +104,12 @@ static double step_term(const Drive* drive, const mjtNum* state, const double co
       level &= fabs(com[1] - state[STATE_COM0 + 1]) <= drive->course_tolerance;
     }
     term = level ? drive->dt : 0.0;
+  } else if (drive->fitness == FIT_FOLLOW) {  // papilio.tasks.fitness.Follow
+    double point[3], gap[3];
+    target_at(d, drive, state, step * drive->dt, point);
+    for (int j = 0; j < 3; j++) gap[j] = com[j] - state[STATE_COM0 + j] - point[j];
+    double q = sqrt(gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]) / drive->target_radius;
+    term = drive->dt / (1.0 + q * q);
   }
   return term;
 }
@@ -127,7 +134,7 @@ static void add_work(const mjModel* m, const mjData* d, const Drive* drive, mjtN
 // centre of mass com comes within target_radius of it, or the closest approach.
 static void walk_course(const Drive* drive, mjtNum* state, const double com[3], double step) {
   int next = (int)state[STATE_NEXT_TARGET];
-  if (next >= drive->ntarget) return;
+  if (next >= drive->ntarget || moving_target(drive)) return;
   double gap[3];
   const mjtNum* point = state + STATE_WEIGHTS + drive->nweight + drive->ntarget + 3 * next;
   for (int j = 0; j < 3; j++) gap[j] = com[j] - state[STATE_COM0 + j] - point[j];
@@ -160,7 +167,7 @@ void drive_advance(const mjModel* m, mjData* d, int instance) {
   }
   double com[3];
   body_com(drive, d->qpos, com);
-  state[STATE_SCORE] += step_term(drive, state, com);
+  state[STATE_SCORE] += step_term(d, drive, state, com, step);
   add_work(m, d, drive, state);
   for (int i = 0; i < 3; i++) state[STATE_FINAL_COM + i] = com[i] - state[STATE_COM0 + i];
   state[STATE_FINAL_PITCH] = body_pitch(d->qpos + drive->qpos_free + 3);

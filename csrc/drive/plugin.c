@@ -17,7 +17,7 @@ static const char* kAttributes[] = {
     "command_shape", "network", "layers", "inputs", "scales", "outputs", "mirror", "offset_range",
     "amplitude_range", "stroke_rate", "weights", "altitude_limit", "divergence_speed", "fitness",
     "level_band", "altitude_tolerance", "course_tolerance", "targets", "target_radius",
-    "abdomen"};
+    "abdomen", "target_interval", "target_body"};
 #define NATTRIBUTE ((int)(sizeof(kAttributes) / sizeof(kAttributes[0])))
 
 // The named slots of plugin_state before STATE_WEIGHTS: name, offset, size.

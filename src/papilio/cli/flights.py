@@ -7,6 +7,8 @@ import argparse
 import json
 import pathlib
 
+import mujoco
+
 from papilio.cli import options
 from papilio.compiled import drive
 from papilio.config import factory
@@ -48,6 +50,9 @@ def run_model(args: argparse.Namespace) -> int:
         butterfly = drive.standalone(butterfly, curve, run_config, weights)
         what = (f"{drive.PLUGIN_NAME} with the {run_config.controller.describe()} network"
                 if weights is not None else f"{drive.PLUGIN_NAME}, flapping only")
+        if mujoco.mj_name2id(butterfly.model, mujoco.mjtObj.mjOBJ_BODY, drive.TARGET_BODY) >= 0:
+            what += (f", following the mocap body '{drive.TARGET_BODY}' (drag it: Ctrl and the"
+                     " right mouse button)")
     out = pathlib.Path(args.out)
     runs.write_text(out, butterfly.to_xml())
     m = butterfly.model

@@ -42,6 +42,10 @@ PLUGIN_NAME = "papilio.drive"
 INSTANCE = "drive"
 START_KEY = "start"
 """The keyframe of a flight's start in a standalone model."""
+TARGET_BODY = "target"
+"""The mocap body of a standalone model's moving target (config target_body)."""
+TARGET_MARKER_M = 0.02
+"""Radius of its sphere, m (seen, and grabbed to drag it, in MuJoCo's viewer)."""
 
 STATE_SLOTS = _native.drive_state_slots()
 """The named slots of the instance's plugin_state, name -> (offset, size), as the
@@ -100,11 +104,13 @@ def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve
                   controller: controllers.ControllerParams | None = None,
                   weights: np.ndarray | None = None, fitness_name: str = "none",
                   cruise: fitness.CruiseParams | None = None,
-                  course_: course.Course | None = None) -> dict[str, str]:
+                  course_: course.Course | None = None,
+                  target_body: str | None = None) -> dict[str, str]:
     """The papilio.drive config of a butterfly flying curve with flight's
     control period and limits, with controller's network and weights (None:
     feathering held at 0), keeping the sums of fitness_name, on course_'s
-    waypoints (None: none)."""
+    waypoints or moving target's path (None: none); with target_body, the moving
+    target is that mocap body instead (course_ gives its radius only)."""
     if fitness_name not in FITNESS_NAMES:
         raise DriveError(f"unknown fitness {fitness_name!r}; choose one of:"
                          f" {', '.join(FITNESS_NAMES)}")
@@ -132,8 +138,13 @@ def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve
             cruise, ("altitude_tolerance_m",) + (("course_tolerance_m",)
                                                  if cruise.course_tolerance_m > 0 else ())))
     if course_ is not None:
-        config["targets"] = _numbers(course_.points)
         config["target_radius"] = repr(float(course_.radius_m))
+        if target_body is not None:
+            config["target_body"] = target_body
+        else:
+            config["targets"] = _numbers(course_.points)
+            if course_.moving:
+                config["target_interval"] = repr(float(course_.interval_s))
     if controller is None:
         return config
     controller.validate()
@@ -194,20 +205,39 @@ def with_drive(butterfly: model.ButterflyModel, config: dict[str, str],
     return dataclasses.replace(butterfly, spec=spec, model=compiled)
 
 
+def with_target(butterfly: model.ButterflyModel, position_m: np.ndarray
+                ) -> model.ButterflyModel:
+    """The butterfly with a mocap body TARGET_BODY at position_m (world, m): a
+    sphere of TARGET_MARKER_M that touches nothing, for config target_body."""
+    spec = butterfly.spec.copy()
+    target = spec.worldbody.add_body(name=TARGET_BODY, mocap=True, pos=list(position_m))
+    target.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[TARGET_MARKER_M, 0, 0],
+                    contype=0, conaffinity=0, rgba=[1.0, 0.5, 0.0, 0.8])
+    return dataclasses.replace(butterfly, spec=spec, model=spec.compile())
+
+
 def standalone(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve,
                run_config: "config.RunConfig", weights: np.ndarray | None = None
                ) -> model.ButterflyModel:
     """The butterfly of a run config that flies on its own in any MuJoCo host:
     the drive with the config's network and weights (None: flapping only), the
     run's fitness summed (optimize.fitness, with weights), and the flight's
-    start as keyframe 'start'."""
+    start as keyframe 'start'. A moving target (the follow task) is the mocap
+    body TARGET_BODY, at the start where the task's path starts; the drive reads
+    it at each control period, so a host (or a user dragging it in MuJoCo's
+    viewer) moves the target."""
     controller = run_config.controller if weights is not None else None
     fitness_name = run_config.optimize.fitness if weights is not None else "none"
     course_ = run_config.task.course if run_config.task.flies_course else None
-    config = plugin_config(butterfly, curve, run_config.flight, controller, weights,
-                           fitness_name, run_config.cruise, course_)
     flights = Flights(butterfly, curve, run_config.flight, nthread=1)
-    return with_drive(butterfly, config, (flights.initial_qpos(), flights.initial_qvel()))
+    start = (flights.initial_qpos(), flights.initial_qvel())
+    target_body = None
+    if course_ is not None and course_.moving:
+        butterfly = with_target(butterfly, flights.com(start[0]) + course_.points[0])
+        target_body = TARGET_BODY
+    config = plugin_config(butterfly, curve, run_config.flight, controller, weights,
+                           fitness_name, run_config.cruise, course_, target_body)
+    return with_drive(butterfly, config, start)
 
 
 def instance(model_: mujoco.MjModel) -> int:

@@ -1,8 +1,9 @@
 """The environments' ids, constants and checks: what an env step takes and gives.
 
-``papilio/Cruise-v0`` (level flight at a target speed) and
+``papilio/Cruise-v0`` (level flight at a target speed),
 ``papilio/Waypoints-v0`` (a course of 3-D points, a new random one at every
-reset unless one is given) are registered with gymnasium 1.x when papilio.env
+reset unless one is given) and ``papilio/Follow-v0`` (a moving target, on a new
+random path at every reset) are registered with gymnasium 1.x when papilio.env
 is imported (``gymnasium.make("papilio/Waypoints-v0")``), each with
 ``max_episode_steps`` of its default flight time (5 000 steps of 1 ms), and
 ``ButterflyVectorEnv`` steps many butterflies at once, each in its own
@@ -32,7 +33,7 @@ order of papilio.tasks.registry.TASKS[task].inputs, each divided by its scale
 m, flapping angle / (pi/2) rad, forward and vertical velocity / 2 and 1 m/s,
 pitch, roll and yaw rate / 30, 30 and 10 rad/s, the flapping state (+1 up, -1
 down), and for waypoints the next point's direction in the body frame (a unit
-vector) and its distance / 1 m. Bounds where they are known
+vector) and its distance / 1 m (for follow, the moving target's, where it is). Bounds where they are known
 (OBSERVATION_BOUNDS: pitch within [-1, 1], roll [-2, 2], the flapping state
 and the direction's components [-1, 1], the distance [0, inf)); inf elsewhere.
 A butterfly whose state is no longer finite observes zeros.
@@ -42,10 +43,12 @@ within the altitude tolerance over the flight time, times the cruise fitness's
 speed factor at the step's forward speed (a flight's rewards sum to about level
 fraction x speed factor); waypoints, the gain in progress k + (1 - d / l) (k
 points passed, d the distance to the next, l its leg), and on the last point
-(T - t) / T (the sum is about the waypoints fitness H). **Termination**, the
+(T - t) / T (the sum is about the waypoints fitness H); follow, the step's
+closeness dt / (1 + (d / r)^2) over the flight time (d the distance to the
+target, r task.radius_m; the sum is the follow fitness H). **Termination**, the
 task's ends: out of the altitude band, a numerical failure (a MuJoCo warning
 or error, a state no longer finite, a body too fast), or the course's last
-point passed; **truncation** at the flight time, or at ``max_episode_steps``.
+point passed (follow: losing the target ends nothing); **truncation** at the flight time, or at ``max_episode_steps``.
 MuJoCo's warnings are kept off stdout and out of MUJOCO_LOG.TXT while the env
 steps: they end the episode instead, with ``info["numerical_failure"]``.
 
@@ -54,8 +57,10 @@ env's seeded np_random: the flight's start, the body's initial velocity offset
 along x and z uniformly within ``start_spread_m_s`` (the config's
 task.start_spread_m_s, 0.1 m/s, unless given; 0: the flight's own start), and
 for waypoints a random course (papilio.flight.course.draw) unless one is
-fixed. ``reset(options=...)`` takes for that episode alone (RESET_OPTIONS):
-``targets_m`` (K, 3) a course of as many points as the env's, m;
+fixed, for follow a random path (papilio.flight.course.draw_path, as the
+config's task.follow_* keys say). ``reset(options=...)`` takes for that episode alone (RESET_OPTIONS):
+``targets_m`` (K, 3) a course of as many points as the env's (follow: a path
+of 256 points, task.follow_interval_s apart), m;
 ``velocity_m_s`` (3,) the body's initial velocity, world frame, m/s; ``qpos``
 (nq,) and ``qvel`` (nv,) MuJoCo's whole start state (qvel in place of
 velocity_m_s); in the vector env each also as one row per butterfly.
@@ -66,7 +71,7 @@ COMPLETE; or 'max_episode_steps'), ``numerical_failure``, ``is_success`` (the
 task's success: cruise, the flight time reached within the band; waypoints,
 the last point passed), ``points_passed`` (waypoints), and each reward term as
 ``reward_<term>`` (cruise: level, speed_factor; waypoints: progress,
-finishing_bonus). The vector env gives each as an (n,) array with its ``_key``
+finishing_bonus; follow: closeness). The vector env gives each as an (n,) array with its ``_key``
 mask, as gymnasium's vector envs do.
 
 **Episodes**: ButterflyEnv raises EnvError on a step after its episode ended
@@ -95,7 +100,8 @@ from papilio.flight import course
 from papilio.flight.params import ALTITUDE, COMPLETE, NUMERICAL, TIME, FlightParams
 from papilio.tasks import registry as tasks
 
-ENVS = {"papilio/Cruise-v0": "cruise", "papilio/Waypoints-v0": "waypoints"}
+ENVS = {"papilio/Cruise-v0": "cruise", "papilio/Waypoints-v0": "waypoints",
+        "papilio/Follow-v0": "follow"}
 """The registered ids and their tasks."""
 ACTIONS = drive.EXTERNAL
 """What each action component sets (papilio.drive's external commands, in order)."""
@@ -120,7 +126,7 @@ REASONS = ("", TIME, ALTITUDE, NUMERICAL, COMPLETE, STEP_LIMIT)
 RESET_OPTIONS = ("targets_m", "velocity_m_s", "qpos", "qvel")
 """What reset(options=...) takes (the module's docstring says each one's shape)."""
 INFO_KEYS = ("reason", "numerical_failure", "is_success", "points_passed")
-"""info's keys beside the reward terms (points_passed with a course only)."""
+"""info's keys beside the reward terms (points_passed with a course of points only)."""
 
 
 class EnvError(ValueError):
@@ -146,7 +152,7 @@ def run_config_for(task: str, preset: str = "swallowtail", duration_s: float = D
              "flight": {"duration_s": duration_s, "altitude_limit_m": 0.3, **STROKE_RATES},
              "controller": {"flap_amplitude_range": [0.6, 1.6]}}
     table["task"] = {"name": task}
-    if tasks.TASKS[task].course:
+    if tasks.TASKS[task].course and not tasks.TASKS[task].moving:
         table["task"]["targets_m"] = course.draw(np.random.default_rng(0), COURSE_POINTS).tolist()
     run_config = config.from_dict(table)
     return fast.apply(run_config) if use_fast else run_config

@@ -32,7 +32,7 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
 
     Args:
       num_envs: butterflies.
-      task: 'cruise' or 'waypoints'.
+      task: 'cruise', 'waypoints' or 'follow'.
       preset: the butterfly (default the swallowtail, whose quasi-steady wings carry it).
       duration_s: an episode's flight time, s.
       use_fast: the fast mode's step (default) or the paper's.
@@ -65,7 +65,7 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         run_config = run_config or run_config_for(task, preset, duration_s, use_fast)
         if targets_m is not None:
             targets_m = np.asarray(targets_m, dtype=float)
-            if not tasks.TASKS[task].course:
+            if not tasks.TASKS[task].course or tasks.TASKS[task].moving:
                 raise EnvError("targets_m is a course: it needs the waypoints task")
             run_config = dataclasses.replace(run_config, task=dataclasses.replace(
                 run_config.task, targets_m=tuple(map(tuple, targets_m))))
@@ -88,8 +88,11 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         nthread = nthread or min(os.cpu_count() or 1, num_envs)
         butterfly, self.curve = factory.build(rc)
         self.flights = factory.flights_of(rc, butterfly, self.curve, nthread=nthread)
-        self.ntarget = len(rc.task.targets_m) if rc.task.flies_course else 0
         course_ = rc.task.course if rc.task.flies_course else None
+        self.ntarget = len(course_.targets_m) if course_ is not None else 0
+        self.moving = self.task.moving
+        """Whether the course is one moving target's path (follow)."""
+        self.interval_s = course_.interval_s if course_ is not None else 0.0
         self.score = self.task.make_fitness(rc.flight, rc.cruise, rc.butterfly.total_mass_kg,
                                             course_)
         """The task's fitness, whose terms its rewards use."""
@@ -259,7 +262,9 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         None: taken here)."""
         now = now or self._snapshot()
         target = None
-        if self.ntarget:
+        if self.moving:
+            target = course.target_at(now.points_m, self.interval_s, self._time[:, None])[:, 0]
+        elif self.ntarget:
             target = now.points_m[self._rows, np.minimum(now.passed, self.ntarget - 1)]
         seen = observation.observe(
             # each env keeps its own time; the network's inputs do not read time_s
@@ -277,7 +282,7 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         """info of every butterfly: (n,) arrays, each with its all-true _key mask."""
         info = {"reason": self._reasons[reason], "numerical_failure": reason == REASONS.index(
             NUMERICAL), "is_success": reason == self._success}
-        if self.ntarget:
+        if self.ntarget and not self.moving:
             info["points_passed"] = self._plugin[:, self._state.start + drive.NEXT_TARGET
                                                  ].astype(int)
         info.update({f"reward_{name}": value for name, value in terms.items()})
@@ -409,8 +414,12 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         if not self.ntarget:
             return
         state = self._plugin[index, self._state]
-        add_course(scene, state[drive.COM0], self._points()[index] + state[drive.COM0],
-                   int(state[drive.NEXT_TARGET]))
+        points = self._points()[index]
+        if self.moving:  # the target where it is now
+            points = course.target_at(points[None], self.interval_s,
+                                      np.array([[self._time[index]]]))[0]
+        add_course(scene, state[drive.COM0], points + state[drive.COM0],
+                   0 if self.moving else int(state[drive.NEXT_TARGET]))
 
     def close_extras(self, **kwargs) -> None:
         """Free the Batch and the renderer (gymnasium's close() calls this once)."""

@@ -83,6 +83,8 @@ def fly(run_config: config.RunConfig, out: pathlib.Path, nthread: int = 1,
                 summary["cruise"] = score.figures(record)
             if isinstance(score, fitness.Waypoints):
                 summary["course"] = score.figures(record)
+            if isinstance(score, fitness.Follow):
+                summary["follow"] = score.figures(record)
             if run_config.task.name != "none":
                 summary["task"] = run_config.task.name
             lift_time, lift = analysis.held_body_lift(butterfly, curve)

@@ -317,6 +317,8 @@ def _finish(run_config: config.RunConfig, config_toml: str, out: pathlib.Path,
         summary["best_cruise"] = score.figures(record)
     if isinstance(score, fitness.Waypoints):
         summary["best_course"] = score.figures(record)
+    if isinstance(score, fitness.Follow):
+        summary["best_follow"] = score.figures(record)
     weights = {
         "layout": "4-4-1 network: [0:16] hidden weights (unit i, input j at 4 i + j),"
                   " [16:20] hidden biases, [20:24] output weights, [24] output bias;"

@@ -1,4 +1,5 @@
-"""A course of waypoints: 3-D points to pass in order, each within a radius.
+"""A course of waypoints: 3-D points to pass in order, each within a radius;
+or one moving target, the points its path.
 
 The points are relative to the butterfly's centre of mass at the start, in
 the world frame (x forward, y left, z up), m. A flight passes a point when its
@@ -7,6 +8,12 @@ passed the points before it. ``Progress`` keeps, per flight, the next point,
 the time each point was passed and the closest approach to the next one; the
 Python path (papilio.flight.flights) and papilio.drive walk a flight's steps
 through it alike.
+
+A course with ``interval_s`` > 0 is one moving target instead (the follow
+task): at point i at time i interval_s, linearly in between (target_at), held
+at the last point after it; no point is passed. ``PathShape`` and
+``draw_path`` give the seeded paths of such a target: a flower swaying in the
+wind while it drifts ahead ("sway"), or a point wandering ahead ("wander").
 """
 
 from __future__ import annotations
@@ -37,7 +44,16 @@ class Course:
     targets_m: tuple[tuple[float, float, float], ...] = ()
     """The points, relative to the start's centre of mass, world frame, m."""
     radius_m: float = 0.1
-    """How close the centre of mass must come to a point to pass it, m."""
+    """How close the centre of mass must come to a point to pass it, m (a moving
+    target's: the distance at which the follow fitness's closeness is 1/2)."""
+    interval_s: float = 0.0
+    """0: points passed in order; > 0: one moving target at point i at time
+    i interval_s, s."""
+
+    @property
+    def moving(self) -> bool:
+        """Whether the points are one moving target's path."""
+        return self.interval_s > 0
 
     def validate(self, key: str = "task") -> None:
         if not (1 <= len(self.targets_m) <= MAX_TARGETS):
@@ -51,6 +67,10 @@ class Course:
         if not (isinstance(self.radius_m, (int, float)) and math.isfinite(self.radius_m)
                 and self.radius_m > 0):
             raise CourseError(f"{key}.radius_m must be a number > 0 (m), got {self.radius_m!r}")
+        if not (isinstance(self.interval_s, (int, float)) and math.isfinite(self.interval_s)
+                and self.interval_s >= 0):
+            raise CourseError(f"{key}.follow_interval_s must be a number >= 0 (s), got"
+                              f" {self.interval_s!r}")
 
     @property
     def points(self) -> np.ndarray:
@@ -163,9 +183,24 @@ def draws(seed: int, count: int, points: int = 4, shape: CourseShape = CourseSha
     return np.stack([draw(rng, points, shape) for _ in range(count)])
 
 
+def target_at(points: np.ndarray, interval_s: float, time_s: np.ndarray) -> np.ndarray:
+    """(m, k, 3) where a moving target is at times time_s (m, k) on paths points
+    (m, P, 3) sampled every interval_s: linearly between the points, the last one
+    after it, m (papilio.drive's target_at, in the same operations)."""
+    points, time = np.asarray(points, dtype=float), np.asarray(time_s, dtype=float)
+    last = points.shape[1] - 1
+    s = time / interval_s
+    i = np.floor(s)
+    inside = i < last
+    index = np.where(inside, i, 0).astype(np.int64)
+    rows = np.arange(len(points))[:, None]
+    a, b = points[rows, index], points[rows, np.minimum(index + 1, last)]
+    return np.where(inside[..., None], a + (b - a) * (s - i)[..., None], points[:, last][:, None])
+
+
 class Progress:
     """Where n flights are on a course: the next point, when each was passed,
-    and the closest approach to the next one.
+    and the closest approach to the next one (a moving target: where it is).
 
     points: (n, K, 3) a course of K points for each flight (m), instead of
     course's own (its radius serves all).
@@ -179,9 +214,16 @@ class Progress:
         self.reached_s = np.full((n, self.points.shape[1]), np.nan)
         self.closest_m = np.full(n, np.inf)
 
-    def target(self, flights: np.ndarray) -> np.ndarray:
-        """(m, 3) each flight's next point (the last one once all are passed), m."""
+    def target(self, flights: np.ndarray, time_s: float = 0.0) -> np.ndarray:
+        """(m, 3) each flight's next point (the last one once all are passed; a
+        moving target: where it is at time_s), m."""
+        if self.course.moving:
+            return self.track(flights, np.full((len(flights), 1), time_s))[:, 0]
         return self.points[flights, np.minimum(self.next[flights], self.points.shape[1] - 1)]
+
+    def track(self, flights: np.ndarray, time_s: np.ndarray) -> np.ndarray:
+        """(m, k, 3) where the flights' moving targets are at times time_s (m, k), m."""
+        return target_at(self.points[flights], self.course.interval_s, time_s)
 
     def walk(self, flights: np.ndarray, com_m: np.ndarray, first_step: int, dt_s: float,
              limit: np.ndarray | None = None, commit: bool = True) -> np.ndarray:
@@ -195,6 +237,8 @@ class Progress:
           With commit False the progress is not kept (a look ahead).
         """
         m, k = com_m.shape[:2]
+        if self.course.moving:  # a moving target has no point to pass
+            return np.full(m, k + 1)
         count = self.points.shape[1]
         limit = np.full(m, k) if limit is None else np.asarray(limit)
         nxt = self.next[flights].copy()
@@ -229,3 +273,67 @@ class Progress:
             self.next[flights], self.closest_m[flights] = nxt, closest
             self.reached_s[flights] = reached
         return done_at
+
+
+PATH_KINDS = ("sway", "wander")
+"""How a moving target goes (PathShape.kind)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PathShape:
+    """How a moving target's random path is drawn (TaskParams' follow_* keys)."""
+
+    kind: str = "sway"
+    """'sway': ahead at speed_m_s along x, swaying sideways by amplitude_m over
+    period_s (a flower in the wind on a drifting stem); 'wander': ahead at
+    speed_m_s, its heading wandering as two sines of periods period_s and 1.618
+    period_s, each at half a sway's peak heading."""
+    speed_m_s: float = 1.5
+    """Its speed ahead, m/s."""
+    amplitude_m: float = 0.15
+    """Its sideways sway, m."""
+    period_s: float = 2.0
+    """Its sway's period, s."""
+    lead_m: float = 0.3
+    """How far ahead of the start's centre of mass it starts, m."""
+    interval_s: float = 0.02
+    """Time between the path's points, s."""
+
+
+    @property
+    def span_s(self) -> float:
+        """How long its path runs: MAX_TARGETS points, interval_s apart, s (the
+        target holds at its last point after it)."""
+        return (MAX_TARGETS - 1) * self.interval_s
+
+
+def draw_path(rng: np.random.Generator, shape: PathShape = PathShape()) -> np.ndarray:
+    """(MAX_TARGETS, 3) a random path of a moving target, a point every
+    shape.interval_s from time 0, relative to the start's centre of mass, m: it
+    starts shape.lead_m straight ahead and goes as shape.kind says, its phases
+    drawn from rng."""
+    time = np.arange(MAX_TARGETS) * shape.interval_s
+    omega = 2 * math.pi / shape.period_s
+    path = np.zeros((len(time), 3))
+    if shape.kind == "sway":
+        phase = rng.uniform(0, 2 * math.pi)
+        path[:, 0] = shape.lead_m + shape.speed_m_s * time
+        path[:, 1] = shape.amplitude_m * (np.sin(omega * time + phase) - math.sin(phase))
+        return path
+    # wander: the heading at each interval's middle, each sine at half a sway's peak
+    peak = 0.5 * math.atan(omega * shape.amplitude_m / shape.speed_m_s)
+    phases = rng.uniform(0, 2 * math.pi, 2)
+    middle = time[:-1] + 0.5 * shape.interval_s
+    heading = peak * (np.sin(omega * middle + phases[0])
+                      + np.sin(omega / 1.618 * middle + phases[1]))
+    step = shape.speed_m_s * shape.interval_s
+    path[0, 0] = shape.lead_m
+    path[1:, 0] = shape.lead_m + np.cumsum(step * np.cos(heading))
+    path[1:, 1] = np.cumsum(step * np.sin(heading))
+    return path
+
+
+def draw_paths(seed: int, count: int, shape: PathShape = PathShape()) -> np.ndarray:
+    """(count, MAX_TARGETS, 3) count random paths drawn from seed, m."""
+    rng = np.random.default_rng(seed)
+    return np.stack([draw_path(rng, shape) for _ in range(count)])

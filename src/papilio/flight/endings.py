@@ -105,7 +105,11 @@ class FlightEnds:
             # the whole track, where the course or the score's course tolerance needs it
             track = self.centre_of_mass.position(qpos) - com0 if progress_ is not None or lateral else None
             terms = None
-            if lateral:
+            if score is not None and getattr(score, "needs_track", False):  # a moving target's
+                times = (step + np.arange(1, k + 1)) * p.dt_s
+                terms = score.track_terms(track, progress_.track(
+                    active, np.broadcast_to(times, (len(active), k))))
+            elif lateral:
                 terms = score(com_x - com0[0], altitude, track[..., 1])
             elif score is not None:
                 terms = score(com_x - com0[0], altitude)

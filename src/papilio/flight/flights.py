@@ -379,7 +379,8 @@ class Flights:
             altitude_m=altitude, flap_state=np.full(len(qpos), self._commands.state(step)),
             qvel=qvel, velocity_xz=None if qvel is None else self.com_velocity_xz(qpos, qvel),
             com_m=None if progress_ is None else self.com(qpos) - self._com0,
-            target_m=None if progress_ is None else progress_.target(flights))
+            target_m=None if progress_ is None else progress_.target(
+                flights, step * self.params.dt_s))
 
     def _record(self, raw: "SampleBuffer", com0: np.ndarray, count: int | None = None
                 ) -> FlightRecord:

@@ -2,7 +2,9 @@
 
 One mesh per rigid body (the body and the two wings) from the model's own
 geometry, flat-shaded, and one node per body animated by translation and
-rotation channels sampled from the simulated trajectory. glTF is Y-up in
+rotation channels sampled from the simulated trajectory; a course's points as
+empty nodes (course_point_0, ...), a moving target as an empty node (target)
+animated along its path. glTF is Y-up in
 metres: MuJoCo's (x forward, y left, z up) becomes glTF's (x, z, -y), so the
 butterfly flies along +x with +y up. Rotations are glTF's (x, y, z, w).
 """
@@ -161,12 +163,38 @@ def flight_document(flights: list[replay.Flight], fps: float = 60.0,
                 animation.channels.append(pygltflib.AnimationChannel(
                     sampler=len(animation.samplers) - 1,
                     target=pygltflib.AnimationChannelTarget(node=node, path=path)))
+        if flight.targets_m is not None:
+            _add_course(document, buffer, animation, scene, flight, times, time_accessor,
+                        flight.offset(index, spacing_m), f"_{index}" if len(flights) > 1 else "")
     document.scenes.append(scene)
     document.scene = 0
     document.animations.append(animation)
     document.buffers.append(pygltflib.Buffer(byteLength=len(buffer.data)))
     document.set_binary_blob(bytes(buffer.data))
     return document
+
+
+def _add_course(document: pygltflib.GLTF2, buffer: _Buffer, animation: pygltflib.Animation,
+                scene: pygltflib.Scene, flight: replay.Flight, times: np.ndarray,
+                time_accessor: int, shift: np.ndarray, suffix: str) -> None:
+    """A flight's course as empty nodes course_point_<k><suffix> at its points, or
+    its moving target as the empty node target<suffix>, its translation sampled at
+    times (an artist places a flower or a marker on them)."""
+    if flight.target_interval_s > 0:
+        track = y_up(flight.target_track(times) + shift)
+        document.nodes.append(pygltflib.Node(name=f"target{suffix}",
+                                             translation=track[0].tolist()))
+        scene.nodes.append(len(document.nodes) - 1)
+        animation.samplers.append(pygltflib.AnimationSampler(
+            input=time_accessor, output=buffer.add(track, "VEC3"), interpolation="LINEAR"))
+        animation.channels.append(pygltflib.AnimationChannel(
+            sampler=len(animation.samplers) - 1, target=pygltflib.AnimationChannelTarget(
+                node=len(document.nodes) - 1, path="translation")))
+        return
+    for k, point in enumerate(y_up(flight.targets_m + shift)):
+        document.nodes.append(pygltflib.Node(name=f"course_point_{k}{suffix}",
+                                             translation=point.tolist()))
+        scene.nodes.append(len(document.nodes) - 1)
 
 
 def export_glb(run_dirs: list[pathlib.Path], out: pathlib.Path, fps: float = 60.0,

@@ -184,8 +184,9 @@ _PASSED_RGBA = np.array([0.2, 0.75, 0.3, 0.35], dtype=np.float32)
 def _draw_targets(scene: mujoco.MjvScene, flight: replay.Flight, shift: np.ndarray,
                   time_s: float) -> None:
     """A translucent sphere of the pass radius at each point of the flight's
-    course: orange until the flight passes it, then green."""
-    for k, point in enumerate(flight.targets_m):
+    course: orange until the flight passes it, then green (a moving target: where
+    it is, orange)."""
+    for k, point in enumerate(flight.shown_targets(time_s)):
         if scene.ngeom >= scene.maxgeom:
             return
         passed = flight.reached_s is not None and flight.shown_reached_s[k] <= time_s

@@ -107,7 +107,8 @@ def site(run_dirs: list[pathlib.Path], spacing_m: float = 0.3) -> dict[str, byte
                 plots.append(url.lstrip("/"))
         entry = {"name": pathlib.Path(run_dir).resolve().name, "summary": summary,
                  "plots": plots, "track": _track(flight, flight.offset(index, spacing_m))}
-        if flight.targets_m is not None:  # the course: points (y-up, m), radius, pass times
+        # the course: points (y-up, m), radius, pass times (a moving target's path: not drawn)
+        if flight.targets_m is not None and not flight.target_interval_s:
             points = flight.targets_m + flight.offset(index, spacing_m)
             entry["targets"] = np.round(gltf.y_up(points), 5).tolist()
             entry["target_radius_m"] = flight.target_radius_m

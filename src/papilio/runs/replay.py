@@ -19,6 +19,7 @@ import numpy as np
 
 from papilio import files
 from papilio.config import schema as config
+from papilio.flight import course
 from papilio.physics import model
 from papilio.runs import folders as runs
 
@@ -44,6 +45,20 @@ class Flight:
     """How close the flight had to come to pass a point, m."""
     reached_s: np.ndarray | None = None
     """(K,) when the flight passed each point, s (NaN: not; summary.json's course)."""
+    target_interval_s: float = 0.0
+    """> 0: targets_m is one moving target's path, a point every target_interval_s
+    (the follow task; papilio.flight.course.Course.moving)."""
+
+    def target_track(self, times_s: np.ndarray) -> np.ndarray:
+        """(T, 3) world positions of the moving target at times_s, m."""
+        times = np.asarray(times_s, dtype=float)[None]
+        return course.target_at(self.targets_m[None], self.target_interval_s, times)[0]
+
+    def shown_targets(self, time_s: float) -> np.ndarray:
+        """(K, 3) the course's points, or (1, 3) where a moving target is at time_s, m."""
+        if self.target_interval_s > 0:
+            return self.target_track(np.array([time_s]))
+        return self.targets_m
 
     @staticmethod
     def offset(index: int, spacing_m: float) -> np.ndarray:
@@ -196,7 +211,12 @@ def load(run_dir: str | pathlib.Path) -> Flight:
     if not run_config.task.flies_course:
         return flight
     start = flight.com_track(np.zeros(1))[0]
-    points = run_config.task.course.points
+    course_ = run_config.task.course
+    points = course_.points
+    if course_.moving:  # a moving target: its path, no pass times
+        return dataclasses.replace(flight, targets_m=start + points,
+                                   target_radius_m=course_.radius_m,
+                                   target_interval_s=course_.interval_s)
     reached = None
     try:
         summary = files.read_json(run_dir / runs.SUMMARY, files.TEXT_BYTES, "the summary",

@@ -37,6 +37,16 @@ was passed, s. H is in [0, K + 1]: each point counts one, getting closer to the
 next counts up to one more, and finishing sooner a fraction more. Its two terms
 are course_progress() and finishing_bonus(), which the env's reward uses too
 (papilio.tasks.task), as it uses Cruise.speed_factor().
+
+Follow (``follow``, Follow): one moving target (papilio.flight.course, a
+course with interval_s),
+
+    H = (1 / T_run) sum over steps of dt / (1 + (d / r)^2)
+
+d: the distance from the centre of mass to the target after the step, m; r:
+the course's radius_m, the distance at which a step counts half. H is in
+[0, 1]: 1 for a flight that sits on the target for the whole flight time; a
+flight that ends early (out of the band) scores nothing for the rest.
 """
 
 from __future__ import annotations
@@ -56,7 +66,7 @@ from papilio.parameters import param
 PAPER_DT_S = 1e-4 / 1.2
 """The paper's time step, s: the unit of H's sum."""
 VARIANTS = ("literal", "corrected")
-FITNESSES = (*VARIANTS, "cruise", "waypoints")
+FITNESSES = (*VARIANTS, "cruise", "waypoints", "follow")
 """Every fitness by name (config ``optimize.fitness``)."""
 
 
@@ -266,6 +276,49 @@ class Waypoints:
                               for t in terms["reached_s"][flight]]}
 
 
+@dataclasses.dataclass(frozen=True)
+class Follow:
+    """The follow fitness (module docstring): per-step closeness to a moving
+    target, summed into record.score (s), over the flight time."""
+
+    needs_power: ClassVar[bool] = False
+    needs_lateral: ClassVar[bool] = False
+    needs_track: ClassVar[bool] = True
+    """Its per-step terms need the track and the target (track_terms)."""
+    course: course_.Course
+    """The target's path (course.moving) and r, its radius_m."""
+    duration_s: float
+    """The configured flight time T_run, s."""
+    dt_s: float
+    """The run's time step, s."""
+
+    def __call__(self, forward_m: np.ndarray, altitude_m: np.ndarray,
+                 lateral_m: np.ndarray | None = None) -> np.ndarray:
+        """No terms from the track's x and z alone: track_terms()."""
+        return np.zeros_like(forward_m)
+
+    def track_terms(self, track_m: np.ndarray, target_m: np.ndarray) -> np.ndarray:
+        """(m, k) dt / (1 + (d / r)^2) of each step: the centre of mass track_m and
+        the target target_m after it, (m, k, 3) relative to the start, m
+        (papilio.drive's follow term, in the same operations)."""
+        gap = track_m - target_m
+        q = np.sqrt(gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1]
+                    + gap[..., 2] * gap[..., 2]) / self.course.radius_m
+        return self.dt_s / (1.0 + q * q)
+
+    def factors(self, record: FlightRecord) -> dict[str, np.ndarray]:
+        """close_s (n,), the closeness summed over the flight, s; flown_s, the time flown."""
+        return {"close_s": record.score, "flown_s": record.sim_time_s}
+
+    def flight_fitness(self, record: FlightRecord) -> np.ndarray:
+        """(n,) H of each flight; -inf on failure."""
+        return flight_fitness(record, record.score / self.duration_s)
+
+    def figures(self, record: FlightRecord, flight: int = 0) -> dict[str, float]:
+        """factors() of one flight, JSON-ready."""
+        return {name: float(value[flight]) for name, value in self.factors(record).items()}
+
+
 def course_progress(passed: np.ndarray, distance_m: np.ndarray, leg_m: np.ndarray,
                     count: int) -> np.ndarray:
     """(n,) progress along courses of count points: k + (1 - d / l, within [0, 1])
@@ -292,10 +345,15 @@ def check(name: str) -> None:
 
 
 def make(name: str, flight: FlightParams, cruise: CruiseParams,
-         mass_kg: float, course: course_.Course | None = None) -> Eq5 | Cruise | Waypoints:
+         mass_kg: float, course: course_.Course | None = None
+         ) -> Eq5 | Cruise | Waypoints | Follow:
     """The fitness called name for flights run with flight's parameters
-    (cruise and mass_kg serve the cruise fitness, course the waypoints one)."""
+    (cruise and mass_kg serve the cruise fitness, course the waypoints and follow ones)."""
     check(name)
+    if name == "follow":
+        if course is None or not course.moving:
+            raise FitnessError("the follow fitness needs a moving target: the follow task")
+        return Follow(course, flight.duration_s, flight.dt_s)
     if name == "waypoints":
         if course is None:
             raise FitnessError("the waypoints fitness needs a course: task.targets_m")

@@ -11,7 +11,11 @@ per-step reward, its termination and its episode start:
   direction and distance in the body frame);
 - ``gust``: hold course and altitude through a gust (the ``[gust]`` section;
   the cruise fitness counting only the steps within the altitude tolerance and
-  within cruise.course_tolerance_m of the straight course).
+  within cruise.course_tolerance_m of the straight course);
+- ``follow``: follow a moving target on a seeded path (the follow_* keys; the
+  follow fitness; the flight ends when it leaves the altitude band, not when it
+  loses the target; the controller sees the target's direction and distance in
+  the body frame, as the waypoints task's sees its next point).
 
 ``apply`` sets a config up for a task: its fitness, and, where the config
 keeps the paper's network, an mlp with the task's inputs and per-side outputs.
@@ -31,7 +35,7 @@ from papilio.control import controllers, signals
 from papilio.flight import course
 from papilio.parameters import param
 from papilio.tasks import task as task_
-from papilio.tasks.task import CruiseTask, GustTask, Task, WaypointsTask
+from papilio.tasks.task import CruiseTask, FollowTask, GustTask, Task, WaypointsTask
 
 if TYPE_CHECKING:
     from papilio.config import schema as config
@@ -42,7 +46,8 @@ class TaskError(ValueError):
     """An unknown task, or a config that does not fit its task; the message says what."""
 
 
-TASKS: dict[str, Task] = {task.name: task for task in (CruiseTask(), WaypointsTask(), GustTask())}
+TASKS: dict[str, Task] = {task.name: task for task in (CruiseTask(), WaypointsTask(), GustTask(),
+                                                        FollowTask())}
 """The tasks by name (config ``task.name``, ``--task``)."""
 NAMES = ("none", *TASKS)
 MAX_TRAINING = 10_000
@@ -69,12 +74,47 @@ class TaskParams:
             " frame (``--targets FILE`` reads them from a CSV).")
     radius_m: float = param(0.1, unit="m", bounds="(0, 1e4]", plugin="target_radius",
                             source="the target of 0.1 m",
-                            doc="waypoints: how close to pass a point.")
+                            doc="waypoints: how close to pass a point; follow: the distance to"
+                                " the target at which a step's closeness is 1/2.")
     training_courses: int = param(
         0, unit="", bounds=f"[0, {MAX_TRAINING}]", source="Assumption: none",
         doc="waypoints: an optimisation scores each candidate by its mean H over this many random"
             " courses (papilio.flight.course.draws, of as many points as targets_m) instead of"
-            " targets_m alone; 0: targets_m. A flight or a replay flies targets_m.")
+            " targets_m alone; 0: targets_m. A flight or a replay flies targets_m. follow: over"
+            " this many random paths (papilio.flight.course.draw_paths) instead of the path of"
+            " follow_seed.")
+    follow_path: str = param(
+        "sway", unit="", choices=course.PATH_KINDS,
+        source="Assumption: a flower swaying in the wind, or a wandering insect",
+        doc="follow: how the target moves. sway: ahead at follow_speed_m_s, swaying sideways"
+            " by follow_amplitude_m over follow_period_s; wander: ahead at follow_speed_m_s, its"
+            " heading wandering as two sines (periods follow_period_s and 1.618 times it), each"
+            " at half a sway's peak heading.")
+    follow_speed_m_s: float = param(
+        course.PathShape.speed_m_s, unit="m/s", bounds="(0, 2]",
+        source="the swallowtail's start, 1.5 m/s; at most the butterflies' 1-2 m/s cruise"
+               " (Dudley 1990)",
+        doc="follow: the target's speed ahead.")
+    follow_amplitude_m: float = param(
+        course.PathShape.amplitude_m, unit="m", bounds="[0, 10]",
+        source="Assumption: a stem's sway of a few body lengths",
+        doc="follow: the target's sideways sway.")
+    follow_period_s: float = param(
+        course.PathShape.period_s, unit="s", bounds="(0, 1e3]",
+        source="Assumption: a flower's sway in a breeze, 0.5 Hz",
+        doc="follow: the period of the target's sway (wander: of its slower turn).")
+    follow_lead_m: float = param(
+        course.PathShape.lead_m, unit="m", bounds="[0, 1e3]",
+        source="Assumption: a few body lengths ahead",
+        doc="follow: how far ahead of the start's centre of mass the target starts.")
+    follow_interval_s: float = param(
+        course.PathShape.interval_s, unit="s", bounds="(0, 60]", plugin="target_interval",
+        source="Assumption: 50 points a second, a tenth of the sway's smallest period",
+        doc="follow: the time between the path's points (256 of them: the path runs 255 times"
+            " this, at least the flight time; papilio.drive interpolates linearly between"
+            " them).")
+    follow_seed: int = param(0, unit="", bounds="[0, inf)", source="Assumption",
+                             doc="follow: the seed of the path a flight or a replay flies.")
     course_seed: int = param(0, unit="", bounds="[0, inf)", source="Assumption",
                              doc="The seed of those random courses.")
     course_leg_m: tuple[float, float] = param(
@@ -122,21 +162,37 @@ class TaskParams:
                 self.course.validate()
             except course.CourseError as error:
                 raise TaskError(f"the waypoints task: {error}") from None
-        elif self.targets_m or self.training_courses:
-            raise TaskError("task.targets_m and task.training_courses belong to the waypoints"
-                            f" task, not {self.name!r}")
+        elif self.targets_m:
+            raise TaskError(f"task.targets_m belongs to the waypoints task, not {self.name!r}")
+        elif self.training_courses and self.name != "follow":
+            raise TaskError("task.training_courses belongs to the waypoints and follow tasks,"
+                            f" not {self.name!r}")
 
     @property
     def course(self) -> course.Course:
-        """The course of the targets."""
+        """The course of the targets; the follow task's: its moving target's path
+        (follow_seed's)."""
+        if self.name == "follow":
+            points = course.draw_path(np.random.default_rng(self.follow_seed), self.path_shape)
+            return course.Course(tuple(map(tuple, points.tolist())), self.radius_m,
+                                 float(self.follow_interval_s))
         return course.Course(tuple(tuple(float(v) for v in p) for p in self.targets_m),
                              self.radius_m)
 
     @property
-    def course_shape(self) -> course.CourseShape:
-        """How its random courses are drawn."""
+    def course_shape(self) -> course.CourseShape | course.PathShape:
+        """How its random courses are drawn (the follow task's: path_shape)."""
+        if self.name == "follow":
+            return self.path_shape
         return course.CourseShape(tuple(map(float, self.course_leg_m)),
                                   float(self.course_turn_deg), float(self.course_climb_m))
+
+    @property
+    def path_shape(self) -> course.PathShape:
+        """How the follow task's paths are drawn."""
+        return course.PathShape(self.follow_path, float(self.follow_speed_m_s),
+                                float(self.follow_amplitude_m), float(self.follow_period_s),
+                                float(self.follow_lead_m), float(self.follow_interval_s))
 
     @property
     def flies_course(self) -> bool:
@@ -174,11 +230,20 @@ def check(run_config: "config.RunConfig") -> None:
         else []
     if uses_target and not params.flies_course:
         raise TaskError(f"controller input {uses_target[0]!r} needs a course: task.name ="
-                        " 'waypoints' with task.targets_m")
+                        " 'waypoints' with task.targets_m, or 'follow'")
+    if params.name == "follow":
+        span = params.path_shape.span_s
+        if run_config.flight.duration_s > span * (1 + 1e-9):
+            raise TaskError(f"task.follow_interval_s: the follow task's path runs"
+                            f" {course.MAX_TARGETS - 1} x {params.follow_interval_s:g} s ="
+                            f" {span:g} s, shorter than flight.duration_s"
+                            f" ({run_config.flight.duration_s:g} s); raise it to at least"
+                            f" {run_config.flight.duration_s / (course.MAX_TARGETS - 1):.6g} s")
     if params.name == "none":
-        if run_config.optimize.fitness == "waypoints":
-            raise TaskError("optimize.fitness 'waypoints' needs the waypoints task"
-                            " (task.name = 'waypoints', --task waypoints)")
+        for name in ("waypoints", "follow"):
+            if run_config.optimize.fitness == name:
+                raise TaskError(f"optimize.fitness {name!r} needs the {name} task"
+                                f" (task.name = {name!r}, --task {name})")
         return
     task = TASKS[params.name]
     if run_config.optimize.fitness != task.fitness:

@@ -2,7 +2,8 @@
 reward, what ends its episodes and how they start.
 
 ``Task`` is the common base; ``CruiseTask``, ``GustTask`` (cruise through a
-gust) and ``WaypointsTask`` are the tasks of papilio.tasks.registry.TASKS. A
+gust), ``WaypointsTask`` and ``FollowTask`` (a moving target) are the tasks of
+papilio.tasks.registry.TASKS. A
 task holds no state: the env hands it a ``Snapshot`` of its flights, and the
 progress it kept from the step before.
 """
@@ -95,7 +96,9 @@ class Task:
     outputs: tuple[str, ...]
     """Its mlp's outputs (papilio.control.signals.OUTPUTS)."""
     course: ClassVar[bool] = False
-    """Whether it flies a course (task.targets_m)."""
+    """Whether it flies a course (task.targets_m, or a moving target's path)."""
+    moving: ClassVar[bool] = False
+    """Whether its course is one moving target (papilio.flight.course.Course.moving)."""
     gust: ClassVar[bool] = False
     """Whether it needs a gust ([gust])."""
     ends: ClassVar[frozenset[str]] = frozenset({ALTITUDE, NUMERICAL})
@@ -107,7 +110,7 @@ class Task:
 
     def make_fitness(self, flight: FlightParams, cruise: fitness.CruiseParams, mass_kg: float,
                      course: course_.Course | None = None
-                     ) -> fitness.Eq5 | fitness.Cruise | fitness.Waypoints:
+                     ) -> fitness.Eq5 | fitness.Cruise | fitness.Waypoints | fitness.Follow:
         """Its fitness for flights run with flight's parameters (papilio.tasks.fitness.make)."""
         return fitness.make(self.fitness, flight, cruise, mass_kg, course=course)
 
@@ -264,6 +267,50 @@ class WaypointsTask(Task):
         the last point is passed (0 before); the reward is their sum."""
         return {"progress": after - before, "finishing_bonus": fitness.finishing_bonus(
             now.passed, now.reached_s[:, -1], now.points_m.shape[1], score.duration_s)}
+
+
+@dataclasses.dataclass(frozen=True)
+class FollowTask(Task):
+    """Follow a moving target (a seeded path, papilio.flight.course.draw_path):
+    the follow fitness; a step's reward is its closeness dt / (1 + (d / r)^2) over
+    the flight time (an episode's rewards sum to its H). Losing the target does
+    not end a flight: far from it a step's closeness tends to 0, so a flight that
+    loses it scores little for the rest of its time, and one that ended early
+    would score the same nothing; the flight ends when it leaves the altitude
+    band, or on a numerical failure."""
+
+    name: str = "follow"
+    description: str = "follow a moving target"
+    fitness: str = "follow"
+    inputs: tuple[str, ...] = BODY_INPUTS + TARGET_INPUTS
+    outputs: tuple[str, ...] = PER_SIDE_OUTPUTS
+    course: ClassVar[bool] = True
+    moving: ClassVar[bool] = True
+
+    def episode_start(self, rng: np.random.Generator, count: int, points: int = 0,
+                      fixed_m: np.ndarray | None = None, flight: FlightParams | None = None,
+                      spread_m_s: float = 0.0,
+                      shape: course_.PathShape = course_.PathShape()) -> Start:
+        """count episodes each on fixed_m ((P, 3), m, a path) or else a random path
+        drawn as shape says (papilio.flight.course.draw_path), drawn first, and from
+        the flight's start as Task.episode_start."""
+        points_m = np.stack([fixed_m if fixed_m is not None else course_.draw_path(rng, shape)
+                             for _ in range(count)])
+        return Start(velocity_m_s=self._velocities(rng, count, flight, spread_m_s),
+                     points_m=points_m)
+
+    def training_courses(self, params: "TaskParams") -> np.ndarray | None:
+        """(params.training_courses, P, 3) random paths (papilio.flight.course.draw_paths,
+        seed params.course_seed), m; None where training_courses is 0."""
+        if not params.training_courses:
+            return None
+        return course_.draw_paths(params.course_seed, params.training_courses,
+                                  params.path_shape)
+
+    def reward_terms(self, score: fitness.Follow, before: np.ndarray, after: np.ndarray,
+                     now: Snapshot) -> dict[str, np.ndarray]:
+        """closeness, the step's closeness summed (s) over T_run."""
+        return {"closeness": (after - before) / score.duration_s}
 
 
 def start_velocities(rng: np.random.Generator, count: int, flight: FlightParams,

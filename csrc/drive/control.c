@@ -50,7 +50,7 @@ static void external_commands(const Drive* drive, const mjtNum* state, Commands*
 
 // The target at time, relative to the start's centre of mass (world, m): the
 // course's next point; a moving target's path, linearly between its points
-// (papilio.flight.course.Course.target_at); or the mocap body "target_body".
+// (papilio.flight.course.target_at); or the mocap body "target_body".
 void target_at(const mjData* d, const Drive* drive, const mjtNum* state, double time,
                double point[3]) {
   if (drive->target_mocap >= 0) {

@@ -92,8 +92,9 @@ def fly(run_dir: pathlib.Path, seed: int, count: int) -> tuple[dict, dict]:
         print(f"{kind}: mean distance {got['mean_distance_m'] * 1000:.0f} mm (flapping only"
               f" {base['mean_distance_m'] * 1000:.0f}), from {SETTLED_S:g} s on"
               f" {got['mean_distance_settled_m'] * 1000:.0f} mm, median"
-              f" {got['median_distance_m'] * 1000:.0f} mm, within 0.1 m {got['time_within_100mm']:.0%} and 0.2 m"
-              f" {got['time_within_200mm']:.0%} of the time, H {got['mean_H']:.3f} (compiled"
+              f" {got['median_distance_m'] * 1000:.0f} mm, within 0.1 m"
+              f" {got['time_within_100mm']:.0%} and 0.2 m {got['time_within_200mm']:.0%} of the"
+              f" time, H {got['mean_H']:.3f} (compiled"
               f" {result[kind]['compiled_mean_H']:.3f}, flapping only {base['mean_H']:.3f}),"
               f" ends {got['ends']}")
     return result, tracks

@@ -33,10 +33,11 @@ order of papilio.tasks.registry.TASKS[task].inputs, each divided by its scale
 m, flapping angle / (pi/2) rad, forward and vertical velocity / 2 and 1 m/s,
 pitch, roll and yaw rate / 30, 30 and 10 rad/s, the flapping state (+1 up, -1
 down), and for waypoints the next point's direction in the body frame (a unit
-vector) and its distance / 1 m (for follow, the moving target's, where it is). Bounds where they are known
-(OBSERVATION_BOUNDS: pitch within [-1, 1], roll [-2, 2], the flapping state
-and the direction's components [-1, 1], the distance [0, inf)); inf elsewhere.
-A butterfly whose state is no longer finite observes zeros.
+vector) and its distance / 1 m (for follow, the moving target's, where it is).
+Bounds where they are known (OBSERVATION_BOUNDS: pitch within [-1, 1], roll
+[-2, 2], the flapping state and the direction's components [-1, 1], the
+distance [0, inf)); inf elsewhere. A butterfly whose state is no longer finite
+observes zeros.
 
 **Reward**, per step, the task's (papilio.tasks.task): cruise, the step's time
 within the altitude tolerance over the flight time, times the cruise fitness's
@@ -46,21 +47,22 @@ points passed, d the distance to the next, l its leg), and on the last point
 (T - t) / T (the sum is about the waypoints fitness H); follow, the step's
 closeness dt / (1 + (d / r)^2) over the flight time (d the distance to the
 target, r task.radius_m; the sum is the follow fitness H). **Termination**, the
-task's ends: out of the altitude band, a numerical failure (a MuJoCo warning
-or error, a state no longer finite, a body too fast), or the course's last
-point passed (follow: losing the target ends nothing); **truncation** at the flight time, or at ``max_episode_steps``.
-MuJoCo's warnings are kept off stdout and out of MUJOCO_LOG.TXT while the env
-steps: they end the episode instead, with ``info["numerical_failure"]``.
+task's ends: out of the altitude band, a numerical failure (a MuJoCo warning or
+error, a state no longer finite, a body too fast), or the course's last point
+passed (follow: losing the target ends nothing); **truncation** at the flight
+time, or at ``max_episode_steps``. MuJoCo's warnings are kept off stdout and
+out of MUJOCO_LOG.TXT while the env steps: they end the episode instead, with
+``info["numerical_failure"]``.
 
 **Start**, the task's (papilio.tasks.task.Task.episode_start), drawn from the
 env's seeded np_random: the flight's start, the body's initial velocity offset
 along x and z uniformly within ``start_spread_m_s`` (the config's
 task.start_spread_m_s, 0.1 m/s, unless given; 0: the flight's own start), and
-for waypoints a random course (papilio.flight.course.draw) unless one is
-fixed, for follow a random path (papilio.flight.course.draw_path, as the
-config's task.follow_* keys say). ``reset(options=...)`` takes for that episode alone (RESET_OPTIONS):
-``targets_m`` (K, 3) a course of as many points as the env's (follow: a path
-of 256 points, task.follow_interval_s apart), m;
+for waypoints a random course (papilio.flight.course.draw) unless one is fixed,
+for follow a random path (papilio.flight.course.draw_path, as the config's
+task.follow_* keys say). ``reset(options=...)`` takes for that episode alone
+(RESET_OPTIONS): ``targets_m`` (K, 3) a course of as many points as the env's
+(follow: a path of 256 points, task.follow_interval_s apart), m;
 ``velocity_m_s`` (3,) the body's initial velocity, world frame, m/s; ``qpos``
 (nq,) and ``qvel`` (nv,) MuJoCo's whole start state (qvel in place of
 velocity_m_s); in the vector env each also as one row per butterfly.
@@ -71,20 +73,20 @@ COMPLETE; or 'max_episode_steps'), ``numerical_failure``, ``is_success`` (the
 task's success: cruise, the flight time reached within the band; waypoints,
 the last point passed), ``points_passed`` (waypoints), and each reward term as
 ``reward_<term>`` (cruise: level, speed_factor; waypoints: progress,
-finishing_bonus; follow: closeness). The vector env gives each as an (n,) array with its ``_key``
-mask, as gymnasium's vector envs do.
+finishing_bonus; follow: closeness). The vector env gives each as an (n,) array
+with its ``_key`` mask, as gymnasium's vector envs do.
 
 **Episodes**: ButterflyEnv raises EnvError on a step after its episode ended
 (call reset()); the vector env resets an ended butterfly on its next step
 (gymnasium's next-step autoreset; that step's reward is 0). **Rendering**:
 ``rgb_array`` frames from MuJoCo's renderer on a camera following the
 butterfly, the course drawn (its points as small spheres, the next one orange,
-the legs from the start as lines); ``human`` (ButterflyEnv) in MuJoCo's viewer, which
-needs a display, paced to real time. Each frame is one env step, so
+the legs from the start as lines); ``human`` (ButterflyEnv) in MuJoCo's viewer,
+which needs a display, paced to real time. Each frame is one env step, so
 ``render_fps`` is 1 / dt (1 000): a clip of every step's frame plays in real
 time; keep every k-th frame for 1 000 / k frames per second. Both envs pickle
-and deep-copy (the copy is rebuilt from the run config and carries on from
-the same state), and close() frees the Batch and the renderers.
+and deep-copy (the copy is rebuilt from the run config and carries on from the
+same state), and close() frees the Batch and the renderers.
 """
 
 from __future__ import annotations

@@ -51,7 +51,33 @@ try:
     refusal = None
 except ValueError as error:
     refusal = str(error)
+def pattern(material):
+    # what the importer made of a material: its image (its size, and the shares of
+    # tests/test_looks.py's colour classes among its pixels), metalness, roughness
+    import numpy as np
+    nodes = material.node_tree.nodes
+    bsdf = next(n for n in nodes if n.type == "BSDF_PRINCIPLED")
+    images = [n.image for n in nodes if n.type == "TEX_IMAGE" and n.image]
+    found = {"metallic": bsdf.inputs["Metallic"].default_value,
+             "roughness": bsdf.inputs["Roughness"].default_value,
+             "backface_culling": material.use_backface_culling,
+             "base_colour_linked": bsdf.inputs["Base Color"].is_linked, "image": None}
+    if images:
+        image = images[0]
+        pixels = np.empty(len(image.pixels), dtype=np.float32)
+        image.pixels.foreach_get(pixels)
+        r, g, b = (pixels.reshape(-1, 4)[:, :3] * 255).round().T
+        classes = {"black": np.maximum(np.maximum(r, g), b) < 75,
+                   "yellow": (r > 150) & (g > 110) & (b < 0.55 * g) & (g <= r),
+                   "blue": (b > r + 60) & (b > g + 30) & (r < 100),
+                   "red": (r > 140) & (g < 0.45 * r) & (b < 0.45 * r)}
+        found["image"] = list(image.size)
+        found["shares"] = {k: float(v.mean()) for k, v in classes.items()}
+    return found
+
+
 report = {
+    "materials": {m.name: pattern(m) for m in bpy.data.materials if m.node_tree},
     "fps": scene.render.fps, "fps_base": scene.render.fps_base,
     "frame_start": scene.frame_start, "frame_end": scene.frame_end,
     "custom": {key: scene[key] for key in scene.keys()},
@@ -98,8 +124,26 @@ def test_blender_imports_body_and_wings_with_their_colour_patterns(imported):
                 document.accessors[primitive.attributes.POSITION].count // 3)
         seen = blender["objects"][mesh.name]
         assert collections.Counter(seen["materials"][i] for i in seen["faces"]) == triangles
-    assert len(blender["objects"]["wing_left"]["materials"]) == 2  # black band, yellow field
+    assert blender["objects"]["wing_left"]["materials"] == ["wing_pattern"]
+    assert len(blender["objects"]["body"]["materials"]) == 3  # black, the eyes, yellow sides
     assert list(blender["actions"]) == ["flight"]
+
+
+def test_blender_imports_the_textured_wing_pattern(imported):
+    import io
+    from PIL import Image
+    from test_looks import classify
+    from papilio.physics import looks
+    _, _, blender = imported
+    wing = blender["materials"]["wing_pattern"]
+    png = np.asarray(Image.open(io.BytesIO(looks.texture_png(looks.LookParams()))))
+    assert wing["image"] == [png.shape[1], png.shape[0]] and wing["base_colour_linked"]
+    for colour, mask in classify(png).items():  # the same picture, every colour
+        assert wing["shares"][colour] == pytest.approx(mask.mean(), abs=0.002), colour
+        assert wing["shares"][colour] > 0.0005  # the red eyespot: 0.08 % of the picture
+    for material in blender["materials"].values():  # non-metallic, slightly rough, both sides
+        assert material["metallic"] == 0.0 and not material["backface_culling"]
+        assert material["roughness"] == pytest.approx(looks.ROUGHNESS)
 
 
 def test_blender_scene_runs_at_the_sample_rate_over_the_flight(imported):

@@ -108,7 +108,9 @@ def test_model_command_writes_loadable_mjcf(tmp_path, capsys):
     assert "mujoco.viewer" in capsys.readouterr().out
     import mujoco
     m = mujoco.MjModel.from_xml_path(str(out))
-    assert m.nbody == 6 and m.nplugin == 2  # papilio.aero and papilio.drive
+    # the body, two wings, and the bodies that carry their looks (no mass, no panels)
+    assert m.nbody == 8 and m.nplugin == 2  # papilio.aero and papilio.drive
+    assert (out.parent / "look_papilio_xuthus.png").is_file() and m.ntex == 3  # beside it
     assert m.key("start").qpos[2] == 1.0  # the flight's start, to reset to
     bare = tmp_path / "bare.xml"
     assert cli.main(["model", "--no-drive", "--out", str(bare)]) == 0

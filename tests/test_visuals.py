@@ -85,6 +85,31 @@ def test_glb_passes_the_khronos_validator(run_dir, tmp_path):
     assert times.count == 25 and times.max[0] == pytest.approx(0.4)  # 60 samples/s
     # Y-up, metres: the body starts 1 m above the ground
     assert document.nodes[0].translation == pytest.approx([0.0, 1.0, 0.0], abs=1e-9)
+    # the wings' pattern: the look's PNG embedded once, on a textured, non-metallic,
+    # slightly rough, double-sided material that every wing primitive uses with its UVs
+    from papilio.physics import looks
+    assert len(document.images) == 1 and document.images[0].mimeType == "image/png"
+    image = document.images[0]
+    view = document.bufferViews[image.bufferView]
+    blob = document.binary_blob()
+    assert blob[view.byteOffset:view.byteOffset + view.byteLength] == looks.texture_png(
+        looks.LookParams())
+    textured = [i for i, material in enumerate(document.materials)
+                if material.pbrMetallicRoughness.baseColorTexture is not None]
+    assert [document.materials[i].name for i in textured] == ["wing_pattern"]
+    for material in document.materials:
+        pbr = material.pbrMetallicRoughness
+        assert material.doubleSided and pbr.metallicFactor == 0.0
+        assert pbr.roughnessFactor == looks.ROUGHNESS
+    for mesh in document.meshes[1:]:  # the wings: four sheets each, all textured
+        assert len(mesh.primitives) == 4
+        for primitive in mesh.primitives:
+            assert primitive.material == textured[0]
+            uv = document.accessors[primitive.attributes.TEXCOORD_0]
+            assert uv.type == "VEC2" and uv.count == document.accessors[
+                primitive.attributes.POSITION].count
+    body = document.meshes[0].primitives  # head, eyes, antennae, thorax, abdomen segments
+    assert len(body) > 20 and all(p.attributes.TEXCOORD_0 is None for p in body)
 
 
 def test_glb_of_two_flights_has_two_butterflies(run_dir, tmp_path):
@@ -110,6 +135,10 @@ def test_video_follows_the_flight(run_dir, tmp_path):
     middle = frames[-1][60:180, 80:240].astype(float)
     yellow = (middle[..., 0] > 150) & (middle[..., 1] > 120) & (middle[..., 2] < 110)
     assert yellow.sum() > 20
+    # its pattern's blue lunules show in the video (the red eyespot is a few pixels at
+    # 320 x 240: tests/test_looks.py measures both on a still)
+    from test_looks import classify
+    assert max(int(classify(frame)["blue"].sum()) for frame in frames) > 5
 
 
 @pytest.mark.parametrize("camera, least, largest", [
@@ -183,13 +212,14 @@ def test_bad_render_options_are_refused(run_dir, tmp_path, capsys):
     assert not (tmp_path / "v.mp4").exists()
 
 
-def _viewer_report(run_dirs, shot):
-    """check_viewer.mjs's report of the viewer of run_dirs in headless Chromium."""
+def _viewer_report(run_dirs, shot, share=0.5):
+    """check_viewer.mjs's report of the viewer of run_dirs in headless Chromium, each
+    flight followed in turn at share of the flight."""
     from papilio.outputs import viewer
     server, _ = viewer.serve_in_thread(run_dirs, port=0)
     try:
         result = subprocess.run(["node", str(TOOLS / "check_viewer.mjs"),
-                                 viewer.address(server), str(shot)],
+                                 viewer.address(server), str(shot), str(share)],
                                 capture_output=True, text=True, timeout=180)
         assert result.returncode == 0, result.stderr
         return json.loads(result.stdout.strip().splitlines()[-1])
@@ -198,9 +228,21 @@ def _viewer_report(run_dirs, shot):
         server.server_close()
 
 
+def _wings_level_share(run_dir):
+    """The share of run_dir's flight where its wings are closest to level on a
+    downstroke, past its first wingbeat: its upper side faces the follow camera."""
+    from papilio.runs import replay
+    flight = replay.load(run_dir)
+    flap = flight.qpos[:, flight.butterfly.flap_qpos[0]]
+    later = flight.time_s > 0.1
+    falling = np.gradient(flap) < 0
+    index = np.flatnonzero(later & falling)[np.argmin(np.abs(flap[later & falling]))]
+    return float(flight.time_s[index] / flight.duration_s)
+
+
 def test_viewer_plays_the_flight_in_headless_chromium(run_dir, tmp_path):
     shot = tmp_path / "viewer.png"
-    report = _viewer_report([run_dir, run_dir], shot)
+    report = _viewer_report([run_dir, run_dir], shot, _wings_level_share(run_dir))
     assert report["errors"] == [] and report["viewerErrors"] == []
     assert report["foreign"] == []  # everything from the local server: works offline
     assert report["duration"] == pytest.approx(0.4, abs=0.02)
@@ -220,9 +262,21 @@ def test_viewer_plays_the_flight_in_headless_chromium(run_dir, tmp_path):
     # same colours: the first one's right wing is not all black, and the ground is drawn
     first, second = report["flights"]
     assert first["yellow"] > 1000 and second["yellow"] > 1000
-    assert first["yellow"] == pytest.approx(second["yellow"], rel=0.05)
-    assert first["black"] == pytest.approx(second["black"], rel=0.05)
+    for colour in ("yellow", "black", "blue"):
+        assert first[colour] == pytest.approx(second[colour], rel=0.05), colour
     assert first["ground"] > 1000 and second["ground"] > 1000
+    # wings level, the upper side to the camera: the pattern's colours in about the
+    # texture's shares (seen at a slant, with the body's black; the red trail crosses
+    # the view, so red is only bounded below)
+    from test_looks import expected_fractions
+    expected = expected_fractions()
+    seen = {colour: first[colour] for colour in ("black", "yellow", "blue", "red")}
+    total = sum(seen.values())
+    shares = {colour: count / total for colour, count in seen.items()}
+    assert shares["black"] == pytest.approx(expected["black"], abs=0.12), (shares, expected)
+    assert shares["yellow"] == pytest.approx(expected["yellow"], abs=0.12), (shares, expected)
+    assert 0.4 * expected["blue"] < shares["blue"] < 2.5 * expected["blue"], (shares, expected)
+    assert shares["red"] > 0.4 * expected["red"], (shares, expected)
 
 
 def test_viewer_refuses_a_port_in_use(run_dir, capsys):

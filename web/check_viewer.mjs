@@ -1,11 +1,11 @@
 // Open papilio's viewer in headless Chromium (Debian's), wait until it plays,
 // and report: console errors, whether the animation time advances, a screenshot
 // with the scene canvas's place in it, and the colours of each flight followed in
-// turn at the same paused time. Usage:
-// node web/check_viewer.mjs URL SCREENSHOT.png
+// turn at the same paused time (SHARE of the flight, 0.5 unless given). Usage:
+// node web/check_viewer.mjs URL SCREENSHOT.png [SHARE]
 import { chromium } from "playwright-core";
 
-const [url, screenshot] = process.argv.slice(2);
+const [url, screenshot, share = "0.5"] = process.argv.slice(2);
 const browser = await chromium.launch({
   executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
   args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -41,20 +41,22 @@ try {
   const plots = await page.locator("aside img").count();
   await page.screenshot({ path: screenshot });
   const canvas = await page.locator("#scene").boundingBox();  // CSS pixels of the scene
-  const foreign = requests.filter((r) => !r.startsWith(url));
+  // the .glb's embedded texture reaches three.js as a blob: URL of the page's own origin
+  const local = [url, `blob:${new URL(url).origin}/`];
+  const foreign = requests.filter((r) => !local.some((start) => r.startsWith(start)));
   const targets = await page.evaluate(() => window.papilioViewer.targets);
   // each flight followed in turn, paused at the same time: the colours the scene shows
-  // of it (wing fields yellow, bands and body black) and of the ground grid (green)
+  // of it (the pattern's yellow, black, blue and red) and of the ground grid (green)
   await page.click("#play");  // pause
   const flights = [];
   for (const option of await page.locator("#followed option").all()) {
     const index = await option.getAttribute("value");
     await page.selectOption("#followed", index);
-    await page.evaluate(() => {
+    await page.evaluate((value) => {
       const slider = document.getElementById("time");
-      slider.value = "500";
+      slider.value = String(Math.round(value * 1000));
       slider.dispatchEvent(new Event("input"));
-    });
+    }, Number(share));
     await page.waitForTimeout(500);
     await page.locator("#scene").screenshot({ path: screenshot.replace(/\.png$/, `-${index}.png`) });
     flights.push(await page.evaluate(() => {
@@ -66,7 +68,7 @@ try {
       context.drawImage(scene, 0, 0);
       const pixels = context.getImageData(0, 0, copy.width, copy.height).data;
       // the followed butterfly fills the middle; the others stand a wingspan or more off
-      let yellow = 0, black = 0, ground = 0;
+      let yellow = 0, black = 0, blue = 0, red = 0, ground = 0;
       for (let i = 0; i < pixels.length; i += 4) {
         const x = (i / 4) % copy.width, y = Math.floor(i / 4 / copy.width);
         const [r, g, b] = [pixels[i], pixels[i + 1], pixels[i + 2]];
@@ -74,10 +76,13 @@ try {
         if (Math.abs(x / copy.width - 0.5) > 0.25 || Math.abs(y / copy.height - 0.5) > 0.3) {
           continue;
         }
-        if (r > 60 && g > 0.7 * r && g < 1.05 * r && b < 0.5 * r) yellow++;
-        else if (Math.max(r, g, b) < 70) black++;
+        // the pattern's colours, as tests/test_looks.py's classify() tells them apart
+        if (Math.max(r, g, b) < 75) black++;
+        if (r > 150 && g > 110 && b < 0.55 * g && g <= r) yellow++;
+        if (b > r + 60 && b > g + 30 && r < 100) blue++;
+        if (r > 140 && g < 0.45 * r && b < 0.45 * r) red++;
       }
-      return { yellow, black, ground, time: window.papilioViewer.time };
+      return { yellow, black, blue, red, ground, time: window.papilioViewer.time };
     }));
   }
   console.log(JSON.stringify({ errors, first, second, paused, stillPaused, duration, plots,

@@ -16,7 +16,7 @@ from papilio.experiments import executors, optimization, sweep_spec, validation
 from papilio.flight import course, trajectory, wingbeats
 from papilio.flight.params import SimulationError
 from papilio.outputs import gltf, video, viewer
-from papilio.physics import aero, flapping, model, morphology, wind
+from papilio.physics import aero, flapping, looks, model, morphology, wind
 from papilio.runs import folders as runs
 from papilio.runs import replay
 from papilio.tasks import fitness
@@ -29,7 +29,7 @@ ERRORS = (config.ConfigError, presets.PresetError, runs.RunFolderError,
           executors.ExecutorError, replay.ReplayError, video.VideoError, viewer.ViewerError,
           gltf.GltfError, trajectory.TrajectoryError, wingbeats.WingbeatError,
           sweep_spec.SweepError, tasks.TaskError, fitness.FitnessError, course.CourseError,
-          validation.ValidationError, OSError)
+          validation.ValidationError, looks.LookError, OSError)
 """The errors that reach the user as one message (their text says what to do)."""
 
 

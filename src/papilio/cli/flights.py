@@ -49,6 +49,8 @@ def run_model(args: argparse.Namespace) -> int:
         what = (f"{drive.PLUGIN_NAME} with the {run_config.controller.describe()} network"
                 if weights is not None else f"{drive.PLUGIN_NAME}, flapping only")
     out = pathlib.Path(args.out)
+    for name, data in butterfly.assets.items():  # the texture the MJCF names, beside it
+        runs.write_bytes(out.parent / name, data)
     runs.write_text(out, butterfly.to_xml())
     m = butterfly.model
     rigid = int((m.body_mass > 0).sum())

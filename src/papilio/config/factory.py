@@ -16,7 +16,7 @@ def build(run_config: config.RunConfig) -> tuple[model.ButterflyModel, flapping.
     """The compiled butterfly and its flapping curve for a validated config."""
     run_config.validate()
     butterfly = model.build(run_config.butterfly, run_config.aero, run_config.servo,
-                            timestep_s=run_config.flight.dt_s)
+                            timestep_s=run_config.flight.dt_s, look=run_config.look)
     return butterfly, flapping.FlappingCurve.from_params(run_config.flapping)
 
 

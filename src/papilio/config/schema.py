@@ -21,7 +21,7 @@ from papilio import files, parameters
 from papilio.config import presets
 from papilio.control import controllers, optimizers
 from papilio.flight.params import FlightParams, SimulationError
-from papilio.physics import aero, flapping, model, morphology, wind
+from papilio.physics import aero, flapping, looks, model, morphology, wind
 from papilio.tasks import fitness, registry as tasks
 
 
@@ -52,6 +52,7 @@ class RunConfig:
         default_factory=controllers.ControllerParams)
     cruise: fitness.CruiseParams = dataclasses.field(default_factory=fitness.CruiseParams)
     task: tasks.TaskParams = dataclasses.field(default_factory=tasks.TaskParams)
+    look: looks.LookParams = dataclasses.field(default_factory=looks.LookParams)
 
     def validate(self) -> None:
         """Check every section; raise ConfigError with the first problem."""
@@ -85,6 +86,7 @@ class RunConfig:
                 self.butterfly.flap_range_rad)
             morphology.wing_outline(self.butterfly)
             morphology.body_mesh(self.butterfly)
+            self.look.validate()
             tasks.check(self)
             conditions = max(1, self.task.training_courses) * max(1, self.task.training_starts)
             if self.search.particles * conditions > MAX_GENERATION_FLIGHTS:
@@ -96,7 +98,7 @@ class RunConfig:
         except (morphology.MorphologyError, aero.AeroError, model.ModelError,
                 flapping.FlappingError, SimulationError, optimizers.OptimizerError,
                 fitness.FitnessError, controllers.ControllerError, tasks.TaskError,
-                wind.WindError) as error:
+                wind.WindError, looks.LookError) as error:
             raise ConfigError(str(error)) from None
 
 
@@ -104,7 +106,7 @@ SECTIONS: dict[str, type] = {params.SECTION: params for params in (
     morphology.ButterflyParams, aero.AeroParams, wind.GustParams, wind.TurbulenceParams,
     wind.ShearParams, model.ServoParams, flapping.FlappingParams, FlightParams,
     optimizers.OptimizeParams, optimizers.SearchParams, controllers.ControllerParams,
-    fitness.CruiseParams, tasks.TaskParams)}
+    fitness.CruiseParams, tasks.TaskParams, looks.LookParams)}
 """Each config section's parameter dataclass, in the order config.toml writes them;
 each section's keys are its declared fields (papilio.parameters)."""
 

@@ -1,7 +1,8 @@
 """A flight as an animated glTF 2.0 binary (.glb) for CG tools and the web.
 
-One mesh per rigid body (the body and the two wings) from the model's own
-geometry, flat-shaded, and one node per body animated by translation and
+One mesh per rigid body (the body, the two wings and, with its hinge, the abdomen)
+from the model's look (papilio.physics.looks: the wings textured, the PNG embedded,
+with texture coordinates), flat-shaded, and one node per body animated by translation and
 rotation channels sampled from the simulated trajectory. glTF is Y-up in
 metres: MuJoCo's (x forward, y left, z up) becomes glTF's (x, z, -y), so the
 butterfly flies along +x with +y up. Rotations are glTF's (x, y, z, w).
@@ -15,11 +16,8 @@ import mujoco
 import numpy as np
 import pygltflib
 
-from papilio.physics import model
+from papilio.physics import looks, model
 from papilio.runs import replay, folders as runs
-
-_BODIES = (model.BODY, *model.WINGS)
-
 
 class GltfError(ValueError):
     """An export option is invalid; the message names it."""
@@ -43,10 +41,21 @@ def _rotation(quat: np.ndarray) -> np.ndarray:
     return matrix.reshape(3, 3)
 
 
-def _body_parts(m: mujoco.MjModel, body: int) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
-    """Flat-shaded triangles of the mesh geoms of a body and of the bodies welded to
-    it (no joints: its colour pattern), in the body's frame: per geom, positions
-    and normals (3 per face, y-up, float32) and its colour."""
+def _bodies(m: mujoco.MjModel) -> list[str]:
+    """The rigid bodies that get a node: the body, the wings and, where it has a hinge,
+    the abdomen."""
+    return [model.BODY, *model.WINGS] + (
+        [model.ABDOMEN] if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, model.ABDOMEN) >= 0
+        else [])
+
+
+def _body_parts(m: mujoco.MjModel, body: int) -> list[tuple[np.ndarray, np.ndarray,
+                                                            np.ndarray | None, tuple]]:
+    """Flat-shaded triangles of what a body looks like: the mesh geoms of the body and
+    of the bodies welded to it (no joints: its look), the physics' own meshes
+    (model.GEOM_GROUP_PHYSICS) left out, in the body's frame: per geom, positions and
+    normals (3 per face, y-up, float32), texture coordinates (2 per face vertex, or None)
+    and its material's key (("texture", MuJoCo material id) or ("rgba", colour))."""
     parts = []
     welded = [(body, np.zeros(3), np.eye(3))] + [
         (child, m.body_pos[child], _rotation(m.body_quat[child]))
@@ -55,7 +64,8 @@ def _body_parts(m: mujoco.MjModel, body: int) -> list[tuple[np.ndarray, np.ndarr
     for owner, offset, turn in welded:
         start = m.body_geomadr[owner]
         for geom in range(start, start + m.body_geomnum[owner]):
-            if m.geom_type[geom] != mujoco.mjtGeom.mjGEOM_MESH:
+            if (m.geom_type[geom] != mujoco.mjtGeom.mjGEOM_MESH
+                    or m.geom_group[geom] == model.GEOM_GROUP_PHYSICS):
                 continue
             mesh = m.geom_dataid[geom]
             vertices = m.mesh_vert[m.mesh_vertadr[mesh]:m.mesh_vertadr[mesh]
@@ -65,10 +75,23 @@ def _body_parts(m: mujoco.MjModel, body: int) -> list[tuple[np.ndarray, np.ndarr
             triangles = (in_owner @ turn.T + offset)[faces]  # (nf, 3, 3), body frame
             normal = np.cross(triangles[:, 1] - triangles[:, 0],
                               triangles[:, 2] - triangles[:, 0])
-            normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+            area = np.linalg.norm(normal, axis=1)
+            keep = area > 0  # a face without area has no normal
+            triangles, faces = triangles[keep], faces[keep]
+            normal = normal[keep] / area[keep, None]
+            material = m.geom_matid[geom]
+            textured = (material >= 0 and m.mesh_texcoordadr[mesh] >= 0
+                        and m.mat_texid[material, mujoco.mjtTextureRole.mjTEXROLE_RGB] >= 0)
+            uv = None
+            if textured:
+                corners = m.mesh_facetexcoord[m.mesh_faceadr[mesh]:m.mesh_faceadr[mesh]
+                                              + m.mesh_facenum[mesh]][keep]
+                uv = m.mesh_texcoord[m.mesh_texcoordadr[mesh] + corners].reshape(-1, 2)
+            key = (("texture", int(material)) if textured
+                   else ("rgba", tuple(float(c) for c in m.geom_rgba[geom])))
             parts.append((y_up(triangles.reshape(-1, 3)).astype(np.float32),
                           y_up(np.repeat(normal, 3, axis=0)).astype(np.float32),
-                          tuple(float(c) for c in m.geom_rgba[geom])))
+                          None if uv is None else uv.astype(np.float32), key))
     return parts
 
 
@@ -97,6 +120,59 @@ class _Buffer:
         self.document.accessors.append(accessor)
         return len(self.document.accessors) - 1
 
+    def add_image(self, png: bytes) -> int:
+        """An embedded PNG image; returns its index."""
+        while len(self.data) % 4:
+            self.data.append(0)
+        self.document.bufferViews.append(pygltflib.BufferView(
+            buffer=0, byteOffset=len(self.data), byteLength=len(png)))
+        self.data.extend(png)
+        self.document.images.append(pygltflib.Image(
+            bufferView=len(self.document.bufferViews) - 1, mimeType="image/png"))
+        return len(self.document.images) - 1
+
+
+class _Materials:
+    """The document's materials, one per geom colour or MuJoCo textured material, each
+    non-metallic and slightly rough (papilio.physics.looks), double-sided."""
+
+    def __init__(self, document: pygltflib.GLTF2, buffer: _Buffer):
+        self.document, self.buffer = document, buffer
+        self.index: dict[tuple, int] = {}
+
+    def _add(self, name: str, factor: list[float], texture: int | None = None) -> int:
+        self.document.materials.append(pygltflib.Material(
+            name=name, doubleSided=True,
+            pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
+                baseColorFactor=factor, metallicFactor=looks.METALLIC,
+                roughnessFactor=looks.ROUGHNESS,
+                baseColorTexture=None if texture is None else pygltflib.TextureInfo(
+                    index=texture))))
+        return len(self.document.materials) - 1
+
+    def of(self, butterfly: model.ButterflyModel, key: tuple) -> int:
+        """The index of the material of a part's key (see _body_parts)."""
+        m = butterfly.model
+        if key[0] == "texture":
+            texture = m.mat_texid[key[1], mujoco.mjtTextureRole.mjTEXROLE_RGB]
+            png = butterfly.assets[butterfly.spec.texture(m.tex(texture).name).file]
+            key = ("texture", m.mat(key[1]).name, png)
+        if key not in self.index:
+            if key[0] == "rgba":
+                rgba = key[1]  # MuJoCo's colours are sRGB; glTF's factors are linear
+                self.index[key] = self._add(f"colour_{len(self.index)}",
+                                            [c ** 2.2 for c in rgba[:3]] + [rgba[3]])
+            else:
+                self.document.samplers.append(pygltflib.Sampler(
+                    magFilter=pygltflib.LINEAR, minFilter=pygltflib.LINEAR_MIPMAP_LINEAR,
+                    wrapS=pygltflib.CLAMP_TO_EDGE, wrapT=pygltflib.CLAMP_TO_EDGE))
+                self.document.textures.append(pygltflib.Texture(
+                    sampler=len(self.document.samplers) - 1,
+                    source=self.buffer.add_image(key[2])))
+                self.index[key] = self._add(key[1], [1.0, 1.0, 1.0, 1.0],
+                                            len(self.document.textures) - 1)
+        return self.index[key]
+
 
 def flight_document(flights: list[replay.Flight], fps: float = 60.0,
                     spacing_m: float = 0.0) -> pygltflib.GLTF2:
@@ -105,18 +181,7 @@ def flight_document(flights: list[replay.Flight], fps: float = 60.0,
     that rate (papilio_fps, 1/s) and the animation's length (papilio_duration_s, s)."""
     document = pygltflib.GLTF2(asset=pygltflib.Asset(version="2.0", generator="papilio"))
     buffer = _Buffer(document)
-    materials: dict[tuple, int] = {}
-
-    def material(rgba: tuple) -> int:
-        """The index of the material of a geom colour (sRGB as MuJoCo's, alpha)."""
-        if rgba not in materials:
-            linear = [c ** 2.2 for c in rgba[:3]] + [rgba[3]]  # glTF factors are linear
-            document.materials.append(pygltflib.Material(
-                name=f"colour_{len(materials)}", doubleSided=True,
-                pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
-                    baseColorFactor=linear, metallicFactor=0.0, roughnessFactor=0.8)))
-            materials[rgba] = len(document.materials) - 1
-        return materials[rgba]
+    materials = _Materials(document, buffer)
     animation = pygltflib.Animation(name="flight", channels=[], samplers=[])
     duration = max(flight.duration_s for flight in flights)
     times = np.arange(0.0, duration + 0.5 / fps, 1.0 / fps)
@@ -131,7 +196,7 @@ def flight_document(flights: list[replay.Flight], fps: float = 60.0,
         m = flight.butterfly.model
         pos, quat = flight.poses(times)
         pos = pos + flight.offset(index, spacing_m)
-        for body_name in _BODIES:
+        for body_name in _bodies(m):
             body = m.body(body_name).id
             # a node and its mesh share one name, the flight's index in it where there are
             # several: a loader that names each primitive after its mesh with a counter
@@ -141,9 +206,11 @@ def flight_document(flights: list[replay.Flight], fps: float = 60.0,
             document.meshes.append(pygltflib.Mesh(name=name, primitives=[
                 pygltflib.Primitive(attributes=pygltflib.Attributes(
                     POSITION=buffer.add(positions, "VEC3", pygltflib.ARRAY_BUFFER, bounds=True),
-                    NORMAL=buffer.add(normals, "VEC3", pygltflib.ARRAY_BUFFER)),
-                    material=material(rgba))
-                for positions, normals, rgba in _body_parts(m, body)]))
+                    NORMAL=buffer.add(normals, "VEC3", pygltflib.ARRAY_BUFFER),
+                    TEXCOORD_0=None if uv is None else buffer.add(uv, "VEC2",
+                                                                  pygltflib.ARRAY_BUFFER)),
+                    material=materials.of(flight.butterfly, key))
+                for positions, normals, uv, key in _body_parts(m, body)]))
             rotation = _y_up_quat(quat[:, body])
             # keep neighbouring samples on the same hemisphere, so interpolation is short
             flip = np.cumprod(np.where(np.sum(rotation[1:] * rotation[:-1], axis=1) < 0,

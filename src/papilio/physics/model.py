@@ -4,13 +4,17 @@ Three rigid bodies: ``body`` (free-floating) and ``wing_left``/``wing_right``,
 each wing with a flapping hinge (about the body's long axis) and a feathering
 hinge (about the wing's span, carried by the flapping). Position servos with
 feed-forward drive all four hinges. Every body carries papilio.aero panels.
-No contacts: the butterfly is in the air.
+No contacts: the butterfly is in the air. What viewers and renderers show is
+its look (papilio.physics.looks, body_looks): meshes on bodies welded to the
+body, the abdomen and the wings, without mass or panels; the geoms that carry
+the mass and the panels are in GEOM_GROUP_PHYSICS, which they hide.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import pathlib
 from typing import ClassVar
 
 import mujoco
@@ -18,7 +22,7 @@ import numpy as np
 
 from papilio import parameters
 from papilio.parameters import param
-from papilio.physics import aero, morphology, strips
+from papilio.physics import aero, body_looks, looks, morphology, strips
 
 BODY = "body"
 ABDOMEN = "abdomen"
@@ -31,15 +35,17 @@ GRAVITY_M_S2 = 9.81
 START_HEIGHT_M = 1.0
 """Height of the body's frame above the (visual only) ground at qpos0, m."""
 
-# Swallowtail colours for viewers and renderers (sRGB, alpha): a black wing
-# whose yellow field leaves a black outer band, on a black body
-_WING_RGBA = (0.08, 0.07, 0.06, 1.0)
-_FIELD_RGBA = (0.96, 0.83, 0.30, 1.0)
-_BODY_RGBA = (0.10, 0.09, 0.08, 1.0)
-_FIELD_SCALE = 0.78
-"""Size of the yellow field relative to the wing, about the wing's centroid."""
-_FIELD_LIFT_M = 5e-5
-"""Height of the field above and below the wing plate, m (visual only)."""
+LOOK = "_look"
+"""Suffix of the name of the body welded to a rigid body that carries its look
+(body_look, abdomen_look; a wing's is WING_LOOK)."""
+WING_LOOK = "_pattern"
+"""Suffix of a wing's look body (wing_left_pattern, wing_right_pattern)."""
+WING_MATERIAL = "wing_pattern"
+"""The material (and texture) of the wings' look."""
+GEOM_GROUP_PHYSICS = 3
+"""Geom group of the meshes that carry the mass and the panels: MuJoCo's viewers and
+renderers show groups 0 to 2 unless told to, so they show the look."""
+_PHYSICS_RGBA = (0.10, 0.09, 0.08, 1.0)
 
 
 class ModelError(ValueError):
@@ -97,22 +103,72 @@ class ButterflyModel:
     """(2,) ctrl indices of the feathering servos."""
     abdomen_ctrl: int | None = None
     """ctrl index of the abdomen's servo; None: the butterfly has no abdomen."""
+    look: looks.LookParams = dataclasses.field(default_factory=looks.LookParams)
 
     def to_xml(self) -> str:
-        """MJCF of the model (meshes inline), loadable wherever papilio is installed."""
+        """MJCF of the model (meshes inline); it names its texture's PNG (assets) by a
+        file name beside it."""
         return self.spec.to_xml()
+
+    @property
+    def assets(self) -> dict[str, bytes]:
+        """The files that to_xml names, by name: the wings' texture PNG."""
+        return dict(self.spec.assets)
 
 
 def _build_spec(butterfly: morphology.ButterflyParams, aero_params: aero.AeroParams,
-                timestep_s: float, with_plugin: bool) -> mujoco.MjSpec:
+                look: looks.LookParams, timestep_s: float, with_plugin: bool
+                ) -> mujoco.MjSpec:
     spec = mujoco.MjSpec()
     _set_options(spec, timestep_s)
     instance = aero.add_instance(spec, aero_params) if with_plugin else None
     _add_scene(spec)
+    _add_wing_material(spec, look)
     body = _add_body(spec, butterfly, instance)
     for side, wing_name, flap, feather in zip((+1, -1), WINGS, FLAP_JOINTS, FEATHER_JOINTS):
-        _add_wing(spec, body, butterfly, side, wing_name, flap, feather, instance)
+        _add_wing(spec, body, butterfly, look, side, wing_name, flap, feather, instance)
+    # the body's look last: the bodies that move keep the ids they had without it
+    thorax_end = butterfly.abdomen_hinge_m if butterfly.has_abdomen else _THORAX_END * (
+        butterfly.body_length_m / _PROFILE_LENGTH)
+    _add_look(spec, body, body_looks.head_and_thorax(butterfly, thorax_end))
+    if butterfly.has_abdomen:
+        hinge = np.array([butterfly.abdomen_hinge_m, 0.0, 0.0])
+        _add_look(spec, spec.body(ABDOMEN), body_looks.abdomen(butterfly, thorax_end), hinge)
+    else:
+        _add_look(spec, body, body_looks.abdomen(butterfly, thorax_end), name="abdomen_look")
     return spec
+
+
+_THORAX_END, _PROFILE_LENGTH = -0.004, 0.030
+"""Where the drawn thorax ends on a butterfly without an abdomen hinge, m on a body of
+_PROFILE_LENGTH m (scaled to body_length_m): butterfly.abdomen_hinge_m's default."""
+
+
+def _add_look(spec: mujoco.MjSpec, owner: mujoco.MjsBody, parts: list[body_looks.Part],
+              origin: np.ndarray = np.zeros(3), name: str | None = None) -> None:
+    """parts (in the body frame) on a body welded to owner whose frame is at origin of
+    the body frame, without mass or panels."""
+    look = owner.add_body(name=name or f"{owner.name}{LOOK}")
+    for part in parts:
+        mesh_name = f"{look.name}_{part.name}"
+        spec.add_mesh(name=mesh_name, uservert=(part.vertices - origin).ravel().tolist(),
+                      userface=part.faces.ravel().tolist()).inertia = (
+            mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
+        look.add_geom(name=mesh_name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh_name,
+                      mass=0, rgba=part.rgba, contype=0, conaffinity=0)
+
+
+def _add_wing_material(spec: mujoco.MjSpec, look: looks.LookParams) -> None:
+    """The wings' texture (its PNG served to MuJoCo from spec.assets) and material:
+    non-metallic, slightly rough."""
+    png = looks.texture_png(look)
+    file_name = pathlib.Path(look.texture).name
+    spec.assets = {**spec.assets, file_name: png}
+    spec.add_texture(name=WING_MATERIAL, type=mujoco.mjtTexture.mjTEXTURE_2D, file=file_name)
+    material = spec.add_material(name=WING_MATERIAL, specular=0.15, shininess=0.2,
+                                 reflectance=0.0, metallic=looks.METALLIC,
+                                 roughness=looks.ROUGHNESS)
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = WING_MATERIAL
 
 
 def _set_options(spec: mujoco.MjSpec, timestep_s: float) -> None:
@@ -175,7 +231,8 @@ def _add_body(spec: mujoco.MjSpec, butterfly: morphology.ButterflyParams, instan
     spec.add_mesh(name="body", uservert=vertices.ravel().tolist(),
                   userface=faces.ravel().tolist())
     body.add_geom(name="body", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="body",
-                  mass=mass, rgba=_BODY_RGBA, contype=0, conaffinity=0)
+                  mass=mass, rgba=_PHYSICS_RGBA, group=GEOM_GROUP_PHYSICS, contype=0,
+                  conaffinity=0)
     if instance:
         aero.attach(body, instance)
     if butterfly.has_abdomen:
@@ -200,16 +257,17 @@ def _add_abdomen(spec: mujoco.MjSpec, body: mujoco.MjsBody,
     spec.add_mesh(name=ABDOMEN, uservert=(vertices - hinge).ravel().tolist(),
                   userface=faces.ravel().tolist())
     abdomen.add_geom(name=ABDOMEN, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=ABDOMEN,
-                     mass=butterfly.abdomen_mass_kg, rgba=_BODY_RGBA, contype=0,
-                     conaffinity=0)
+                     mass=butterfly.abdomen_mass_kg, rgba=_PHYSICS_RGBA,
+                     group=GEOM_GROUP_PHYSICS, contype=0, conaffinity=0)
     if instance:
         aero.attach(abdomen, instance)
 
 
 def _add_wing(spec: mujoco.MjSpec, body: mujoco.MjsBody, butterfly: morphology.ButterflyParams,
-              side: int, wing_name: str, flap: str, feather: str, instance) -> None:
+              look: looks.LookParams, side: int, wing_name: str, flap: str, feather: str,
+              instance) -> None:
     """One wing (side +1 left, -1 right) on its flapping and feathering hinges,
-    with its mesh, its colour pattern and its panels."""
+    with its mesh and its panels, and its look on a body welded to it."""
     hx, hy, hz = butterfly.hinge_pos_m
     wing = body.add_body(name=wing_name, pos=[hx, side * hy, hz])
     vertices, faces = morphology.wing_mesh(butterfly, side)
@@ -230,18 +288,17 @@ def _add_wing(spec: mujoco.MjSpec, body: mujoco.MjsBody, butterfly: morphology.B
                          userface=faces.ravel().tolist())
     mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
     wing.add_geom(name=wing_name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=wing_name,
-                  mass=0, rgba=_WING_RGBA, contype=0, conaffinity=0)
-    # the colour pattern: a body welded to the wing, without mass or panels
-    field = vertices.copy()
-    field[:, :2] = com[:2] + _FIELD_SCALE * (vertices[:, :2] - com[:2])
-    spec.add_mesh(name=f"{wing_name}_field", uservert=field.ravel().tolist(),
-                  userface=faces.ravel().tolist()).inertia = (
-        mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
-    pattern = wing.add_body(name=f"{wing_name}_pattern")
-    for lift in (_FIELD_LIFT_M, -_FIELD_LIFT_M):
-        pattern.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"{wing_name}_field",
-                         pos=[0, 0, lift], mass=0, rgba=_FIELD_RGBA, contype=0,
-                         conaffinity=0)
+                  mass=0, rgba=_PHYSICS_RGBA, group=GEOM_GROUP_PHYSICS, contype=0,
+                  conaffinity=0)
+    pattern = wing.add_body(name=f"{wing_name}{WING_LOOK}")
+    for sheet in looks.wing_sheets(look, butterfly, side):
+        name = f"{wing_name}_{sheet.name}"
+        spec.add_mesh(name=name, uservert=sheet.vertices.ravel().tolist(),
+                      userface=sheet.faces.ravel().tolist(),
+                      usertexcoord=sheet.texcoords.ravel().tolist()).inertia = (
+            mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
+        pattern.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, mass=0,
+                         material=WING_MATERIAL, contype=0, conaffinity=0)
     if instance:
         aero.attach(wing, instance)
 
@@ -387,19 +444,23 @@ def build(butterfly: morphology.ButterflyParams | None = None,
           aero_params: aero.AeroParams | None = None,
           servo: ServoParams | None = None,
           timestep_s: float = 1e-4 / 1.2, with_plugin: bool = True,
-          check_added_mass: bool = True) -> ButterflyModel:
+          check_added_mass: bool = True, look: looks.LookParams | None = None
+          ) -> ButterflyModel:
     """Build and compile the butterfly; dt defaults to the paper's (1/1.2) 1e-4 s.
 
     with_plugin=False leaves out papilio.aero (the same model in vacuum), for
     the naive Python baseline that applies the forces itself. With
     aero_params.added_mass, a wing whose added mass is not below its own mass
     raises ModelError (the plugin's lagged added mass is unstable there), unless
-    check_added_mass is False (to test the force itself).
+    check_added_mass is False (to test the force itself). look (default: P. xuthus's)
+    is what renderers show; it changes nothing of the physics.
     """
     butterfly = butterfly or morphology.preset("ooe2009")
     aero_params = aero_params or aero.AeroParams()
     servo = servo or ServoParams()
+    look = look or looks.LookParams()
     butterfly.validate()
+    look.validate()
     if with_plugin and aero_params.added_mass and check_added_mass:
         _check_added_mass(butterfly, aero_params)
     aero_params.validate()
@@ -408,7 +469,7 @@ def build(butterfly: morphology.ButterflyParams | None = None,
         raise ModelError(f"flight.dt_s must be in (0, 0.01] s, got {timestep_s!r}")
 
     plugin_params = _with_wing_chord(butterfly, aero_params)
-    spec = _build_spec(butterfly, plugin_params, timestep_s, with_plugin)
+    spec = _build_spec(butterfly, plugin_params, look, timestep_s, with_plugin)
     if aero_params.added_inertia:
         _add_wing_air(spec, butterfly, aero_params)
     joints = FLAP_JOINTS + FEATHER_JOINTS + ((ABDOMEN,) if butterfly.has_abdomen else ())
@@ -430,4 +491,5 @@ def build(butterfly: morphology.ButterflyParams | None = None,
         feather_qpos=np.array([model.joint(j).qposadr[0] for j in FEATHER_JOINTS]),
         flap_ctrl=np.array([model.actuator(j).id for j in FLAP_JOINTS]),
         feather_ctrl=np.array([model.actuator(j).id for j in FEATHER_JOINTS]),
-        abdomen_ctrl=model.actuator(ABDOMEN).id if butterfly.has_abdomen else None)
+        abdomen_ctrl=model.actuator(ABDOMEN).id if butterfly.has_abdomen else None,
+        look=look)

@@ -301,7 +301,7 @@ def plate_inertia(vertices: np.ndarray, faces: np.ndarray, mass: float,
 # ------------------------------------------------------------------ body
 
 
-def _body_profile(params: ButterflyParams) -> tuple[np.ndarray, np.ndarray]:
+def body_profile(params: ButterflyParams) -> tuple[np.ndarray, np.ndarray]:
     """The body profile's (axial, radius), m, scaled to body_length_m."""
     table = read_table(params.body_profile, ("axial_m", "radius_m"))
     axial, radius = table[:, 0], table[:, 1]
@@ -321,8 +321,8 @@ def body_mesh(params: ButterflyParams) -> tuple[np.ndarray, np.ndarray]:
       vertices (nv, 3) in m in the body frame and faces (nf, 3), wound so that
       normals point outward (the aerodynamics treats each face as one-sided).
     """
-    axial, radius = _body_profile(params)
-    return _revolve(axial, radius, params.body_segments)
+    axial, radius = body_profile(params)
+    return revolve(axial, radius, params.body_segments)
 
 
 def split_body_meshes(params: ButterflyParams
@@ -331,7 +331,7 @@ def split_body_meshes(params: ButterflyParams
     thorax, and the abdomen: two closed meshes of revolution in the body frame, each
     closed by a flat disc at the cut (the discs face each other, so their air forces
     nearly cancel while the abdomen is straight)."""
-    axial, radius = _body_profile(params)
+    axial, radius = body_profile(params)
     cut = params.abdomen_hinge_m
     if not axial[-1] < cut < axial[0]:
         raise MorphologyError(
@@ -339,14 +339,14 @@ def split_body_meshes(params: ButterflyParams
             f" ({axial[-1]:.4g} and {axial[0]:.4g} m at body_length_m), got {cut!r}")
     ring = float(np.interp(cut, axial[::-1], radius[::-1]))
     front, back = axial > cut, axial < cut
-    thorax = _revolve(np.concatenate([axial[front], [cut, cut]]),
+    thorax = revolve(np.concatenate([axial[front], [cut, cut]]),
                       np.concatenate([radius[front], [ring, 0.0]]), params.body_segments)
-    abdomen = _revolve(np.concatenate([[cut, cut], axial[back]]),
+    abdomen = revolve(np.concatenate([[cut, cut], axial[back]]),
                        np.concatenate([[0.0, ring], radius[back]]), params.body_segments)
     return thorax, abdomen
 
 
-def _revolve(axial: np.ndarray, radius: np.ndarray, nseg: int
+def revolve(axial: np.ndarray, radius: np.ndarray, nseg: int
              ) -> tuple[np.ndarray, np.ndarray]:
     """A closed mesh of revolution about x of a profile from tip (radius 0) to tip."""
     theta = 2 * np.pi * np.arange(nseg) / nseg

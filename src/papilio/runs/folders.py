@@ -187,10 +187,15 @@ def atomic_path(out: pathlib.Path, suffix: str = "") -> Iterator[pathlib.Path]:
 
 
 def write_text(path: pathlib.Path, text: str) -> None:
-    """Write text to path atomically (flushed to disk before it replaces path)."""
+    """Write text to path atomically (write_bytes, UTF-8)."""
+    write_bytes(path, text.encode())
+
+
+def write_bytes(path: pathlib.Path, data: bytes) -> None:
+    """Write data to path atomically (flushed to disk before it replaces path)."""
     with atomic_path(path) as temporary:
-        with open(temporary, "w") as file:
-            file.write(text)
+        with open(temporary, "wb") as file:
+            file.write(data)
             file.flush()
             os.fsync(file.fileno())
 

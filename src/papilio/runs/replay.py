@@ -180,7 +180,8 @@ def load(run_dir: str | pathlib.Path) -> Flight:
     except config.ConfigError as error:
         raise ReplayError(str(error)) from None
     butterfly = model.build(run_config.butterfly, run_config.aero, run_config.servo,
-                            timestep_s=run_config.flight.dt_s, with_plugin=False)
+                            timestep_s=run_config.flight.dt_s, with_plugin=False,
+                            look=run_config.look)
     arrays = read_arrays(trajectory_path, {"time_s": (None,),
                                            "qpos": (None, butterfly.model.nq)},
                          run_config.flight.nsample, ReplayError)

@@ -69,7 +69,8 @@ def _volume(vertices, faces):
 
 def test_no_abdomen_leaves_the_papers_model_as_it_was():
     m = model.build(morphology.preset("ooe2009")).model
-    assert m.nu == 4 and m.nbody == 6
+    assert m.nu == 4 and (m.body_mass > 0).sum() == 3  # three rigid bodies; the looks weigh 0
+    assert m.nbody == 8
     with pytest.raises(KeyError):
         m.body(model.ABDOMEN)
 

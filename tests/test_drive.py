@@ -502,8 +502,9 @@ def test_weights_that_do_not_fit_the_mjcf_network_fail_to_load(tmp_path):
     text = xml.read_text()
     start = text.index('key="weights" value="') + len('key="weights" value="')
     cut = text[:start] + text[start:].split(" ", 1)[1]  # one number fewer
+    texture = {path.name: path.read_bytes() for path in tmp_path.glob("*.png")}  # beside it
     with pytest.raises(ValueError, match="config 'weights' must hold 163 numbers"):
-        mujoco.MjModel.from_xml_string(cut)
+        mujoco.MjModel.from_xml_string(cut, texture)
 
 
 FRESH = """

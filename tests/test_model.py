@@ -24,12 +24,15 @@ def test_preset_carries_the_papers_numbers():
 def test_model_signature(butterfly):
     m = butterfly.model
     names = [m.body(i).name for i in range(m.nbody)]
-    # the *_pattern bodies are the wings' colour, welded to them, without mass or panels
+    # the *_pattern and *_look bodies carry the look (papilio.physics.looks), welded to
+    # the wings and the body, without mass or panels
     assert names == ["world", "body", "wing_left", "wing_left_pattern", "wing_right",
-                     "wing_right_pattern"]
-    np.testing.assert_allclose(m.body_mass[1:], [0.266e-3, 0.0265e-3, 0, 0.0265e-3, 0],
+                     "wing_right_pattern", "body_look", "abdomen_look"]
+    np.testing.assert_allclose(m.body_mass[1:], [0.266e-3, 0.0265e-3, 0, 0.0265e-3, 0, 0, 0],
                                rtol=1e-12)
-    assert m.body_jntnum[[3, 5]].tolist() == [0, 0] and m.body_plugin[[3, 5]].tolist() == [-1, -1]
+    looks = [3, 5, 6, 7]
+    assert m.body_jntnum[looks].tolist() == [0] * 4 and m.body_plugin[looks].tolist() == [-1] * 4
+    assert set(m.geom_group[m.body_plugin[m.geom_bodyid] >= 0]) == {model.GEOM_GROUP_PHYSICS}
     assert m.body_subtreemass[1] == pytest.approx(0.319e-3, rel=1e-12)
     assert (m.nq, m.nv, m.nu) == (11, 10, 4)
     for joint, (lo, hi) in (("flap_left", (-75, 90)), ("flap_right", (-75, 90)),

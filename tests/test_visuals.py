@@ -30,18 +30,19 @@ def long_run(tmp_path_factory):
     return out
 
 
-def butterfly_box(image):
+def butterfly_box(image, neighbours_needed=1):
     """The pixel bounding box (top, bottom, left, right) of the butterflies in an
-    RGB image: black (body, wing bands) or yellow (wing fields) pixels, which the
-    light sky, the grey-green ground and the red trail never are; None if none."""
+    RGB image: black (body, antennae, the pattern's black) or yellow (the pattern's
+    yellow) pixels, which the light sky, the grey-green ground and the red trail never
+    are, each with at least neighbours_needed such neighbours; None if none."""
     rgb = image[..., :3].astype(int)
     red, green, blue = rgb[..., 0], rgb[..., 1], rgb[..., 2]
     yellow = (red > 60) & (green > 0.7 * red) & (green < 1.05 * red) & (blue < 0.5 * red)
     found = (rgb.max(axis=-1) < 70) | yellow
-    padded = np.pad(found, 1)  # keep pixels with a found neighbour: no lone codec noise
+    padded = np.pad(found, 1)  # keep pixels with found neighbours: no lone codec noise
     neighbours = sum(padded[1 + dy:padded.shape[0] - 1 + dy, 1 + dx:padded.shape[1] - 1 + dx]
                      for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx)
-    found &= neighbours > 0
+    found &= neighbours >= neighbours_needed
     if not found.any():
         return None
     rows, cols = np.flatnonzero(found.any(axis=1)), np.flatnonzero(found.any(axis=0))
@@ -171,7 +172,10 @@ def test_camera_does_not_depend_on_the_frame_rate(long_run, tmp_path):
         out = tmp_path / f"{fps}.mp4"
         assert cli.main(["render", str(long_run), "--out", str(out), "--quiet", "--fps",
                          str(fps), "--width", "320", "--height", "240"]) == 0
-        boxes[fps] = [butterfly_box(frame) for frame in imageio.get_reader(str(out))]
+        # without lines a pixel wide (the antennae), which the codec may keep in one video
+        # and smear in the other
+        boxes[fps] = [butterfly_box(frame, neighbours_needed=3)
+                      for frame in imageio.get_reader(str(out))]
     # the same flight time, every 1/15 s, shows the butterfly at the same place
     assert np.abs(np.array(boxes[15]) - np.array(boxes[30][::2])).max() <= 2
 

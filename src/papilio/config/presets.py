@@ -19,7 +19,7 @@ from papilio.data import DATA_DIR
 from papilio.physics import morphology
 
 PRESET_DIR = DATA_DIR / "presets"
-DATA_KEYS = {("butterfly", "planform"), ("butterfly", "body_profile"),
+DATA_KEYS = {("butterfly", "planform"), ("butterfly", "body_profile"), ("look", "outline"),
              ("flapping", "keyframes")}
 """Keys whose values name data files."""
 SOURCE_MARKERS = ("# source:", "# provenance:")

@@ -145,9 +145,10 @@ _PROFILE_LENGTH m (scaled to body_length_m): butterfly.abdomen_hinge_m's default
 
 
 def _add_look(spec: mujoco.MjSpec, owner: mujoco.MjsBody, parts: list[body_looks.Part],
-              origin: np.ndarray = np.zeros(3), name: str | None = None) -> None:
-    """parts (in the body frame) on a body welded to owner whose frame is at origin of
-    the body frame, without mass or panels."""
+              origin: np.ndarray | None = None, name: str | None = None) -> None:
+    """parts (in the body frame) on a body welded to owner, whose frame is at origin in
+    the body frame (default: the body frame's), without mass or panels."""
+    origin = np.zeros(3) if origin is None else origin
     look = owner.add_body(name=name or f"{owner.name}{LOOK}")
     for part in parts:
         mesh_name = f"{look.name}_{part.name}"

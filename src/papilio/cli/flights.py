@@ -54,6 +54,8 @@ def run_model(args: argparse.Namespace) -> int:
             what += (f", following the mocap body '{drive.TARGET_BODY}' (drag it: Ctrl and the"
                      " right mouse button)")
     out = pathlib.Path(args.out)
+    for name, data in butterfly.assets.items():  # the texture the MJCF names, beside it
+        runs.write_bytes(out.parent / name, data)
     runs.write_text(out, butterfly.to_xml())
     m = butterfly.model
     rigid = int((m.body_mass > 0).sum())

@@ -9,6 +9,7 @@ from papilio import cli
 from papilio.config import schema as config
 from papilio.control import networks
 from papilio.experiments import optimization
+from papilio.flight import course
 from papilio.runs import folders as runs
 
 
@@ -64,6 +65,23 @@ def test_the_follow_network_replays_its_flight_after_the_swaying_target(tmp_path
     assert summary["follow"]["flown_s"] == pytest.approx(3.0)
 
 
+def test_the_waypoints_network_passes_its_wide_course(tmp_path):
+    """Its SOURCE's figures: the run's own course (a climb to 1 m up and back round), all
+    4 points by 3.69 s."""
+    folder = networks.resolve("waypoints")
+    source = (folder / "SOURCE").read_text()
+    assert "papilio optimize --fast --config studies/tasks/waypoints_wide.toml" in source
+    out = tmp_path / "waypoints"
+    assert cli.main(["fly", "--weights", "waypoints", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / runs.SUMMARY).read_text())
+    assert summary["task"] == "waypoints" and summary["terminated"] == "course_complete"
+    assert summary["course"]["passed"] == 4
+    assert summary["course"]["reached_s"][-1] == pytest.approx(3.6905, abs=1e-3)
+    assert summary["H"] == pytest.approx(4.5387, abs=1e-3)
+    trained = config.load(folder / runs.CONFIG)
+    assert trained.task.course_shape == course.WIDE
+
+
 def test_a_preset_other_than_the_networks_own_is_refused(tmp_path, capsys):
     code = cli.main(["fly", "--preset", "ooe2009", "--weights", "cruise", "--out",
                      str(tmp_path / "x"), "--quiet"])
@@ -77,5 +95,5 @@ def test_an_unknown_network_names_the_shipped_ones(tmp_path, capsys):
     code = cli.main(["fly", "--weights", str(tmp_path / "missing"), "--out", str(tmp_path / "x"),
                      "--quiet"])
     assert code == 2
-    assert ("or a network shipped with papilio (cruise, cruise_2026_12_14, follow)"
+    assert ("or a network shipped with papilio (cruise, cruise_2026_12_14, follow, waypoints)"
             in capsys.readouterr().err)

@@ -59,6 +59,9 @@ class ButterflyEnv(gymnasium.Env):
         self._wall_start, self._last_sync = time.perf_counter(), -math.inf
         if self.render_mode == "human":
             self.render()
+            # real time runs from the first frame shown: opening the viewer (its textures
+            # and meshes loaded) takes wall time that the episode has not flown
+            self._wall_start = time.perf_counter()
         return observation[0], _scalars(info)
 
     @engine_timer.untimed

@@ -19,7 +19,7 @@ import numpy as np
 
 from papilio.config import schema as config
 from papilio.flight import analysis
-from papilio.physics import coefficients, flapping, model, morphology, strips
+from papilio.physics import coefficients, flapping, model, morphology, strips, wings
 
 PLATE = '<geom type="box" size="0.02 0.06 0.0005" mass="1e-3"/>'
 MESH = '<geom type="mesh" mesh="sheet" mass="1e-3" contype="0" conaffinity="0"/>'
@@ -92,18 +92,18 @@ def added_inertia() -> None:
     print(f"a wing's own inertia about its flapping, feathering hinges: {own[0] * 1e7:.4f},"
           f" {own[1] * 1e7:.4f} g cm^2")
     for n in (10, 20, 40, 80):
-        flap, feather = model.wing_added_inertia(
+        flap, feather = wings.wing_added_inertia(
             base.butterfly, dataclasses.replace(base.aero, strips=n))
         print(f"  {n:3d} strips: air {flap * 1e7:.4f}, {feather * 1e7:.4f} g cm^2;"
               f" {flap / own[0]:.3f}, {feather / own[1]:.3f} times the wing's")
     # what the armature leaves out: the cross inertia of flapping and feathering
     vertices, faces = morphology.wing_mesh(base.butterfly, +1)
-    cut = strips.sheet_strips(vertices, faces, np.zeros(3), model.FEATHER_AXIS, base.aero.strips)
+    cut = strips.sheet_strips(vertices, faces, np.zeros(3), wings.FEATHER_AXIS, base.aero.strips)
     heave = np.cross(cut.centroid, cut.normal)
     half = 0.5 * cut.chord
     cross = np.sum(np.pi * base.aero.rho_kg_m3 * half**2 * cut.width
-                   * (heave @ model.flap_axis(+1)) * (heave @ model.FEATHER_AXIS))
-    flap, feather = model.wing_added_inertia(base.butterfly, base.aero)
+                   * (heave @ wings.flap_axis(+1)) * (heave @ wings.FEATHER_AXIS))
+    flap, feather = wings.wing_added_inertia(base.butterfly, base.aero)
     print(f"  left out, the cross inertia of flapping and feathering: {cross * 1e7:.4f} g cm^2,"
           f" {cross / np.sqrt(flap * feather):.3f} of the two armatures' geometric mean")
 

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from papilio.physics import aero, aero_reference
+from papilio.physics import aero, aero_reference, wings
 
 RHO, CD, G = 1.28, 2.2, 9.81
 
@@ -381,7 +381,7 @@ def test_rotational_and_added_mass_match_the_reference_on_random_states():
     params = aero.AeroParams(model="quasisteady", rotational=True, added_mass=True)
     built = butterfly_model.build(aero_params=params, check_added_mass=False)
     model = built.model
-    chord = butterfly_model.mean_wing_chord_m(built.butterfly)  # what build gives the plugin
+    chord = wings.mean_wing_chord_m(built.butterfly)  # what build gives the plugin
     data = mujoco.MjData(model)
     table = aero_reference.panel_table(model)
     dt, rng = 1e-4, np.random.default_rng(3)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from papilio.config import schema as config
-from papilio.physics import aero, aero_reference, strips
+from papilio.physics import aero, aero_reference, strips, wings
 from papilio.physics import model as butterfly_model
 
 RHO, G = 1.28, 9.81
@@ -225,11 +225,11 @@ def test_the_wings_strips_are_the_numpy_strips_of_its_mesh():
     rows = aero.panel_forces(built.model, data)
     wing = built.model.body("wing_left").id
     vertices, faces = butterfly_model.morphology.wing_mesh(built.butterfly, +1)
-    cut = strips.sheet_strips(vertices, faces, np.zeros(3), butterfly_model.FEATHER_AXIS, 20)
+    cut = strips.sheet_strips(vertices, faces, np.zeros(3), wings.FEATHER_AXIS, 20)
     mine = rows.body == wing
     np.testing.assert_allclose(rows.area[mine], cut.area, rtol=1e-6)  # float32 vertices
     np.testing.assert_allclose(rows.centroid[mine], cut.centroid + data.xpos[wing], atol=1e-8)
-    assert rows.area[mine].sum() == pytest.approx(butterfly_model.wing_area_m2(built.butterfly),
+    assert rows.area[mine].sum() == pytest.approx(wings.wing_area_m2(built.butterfly),
                                                   rel=1e-6)
 
 

@@ -8,7 +8,6 @@ import os
 import subprocess
 import sys
 
-import mujoco
 import numpy as np
 import pytest
 from pygltflib import GLTF2
@@ -195,10 +194,11 @@ def test_the_drive_refuses_a_target_body_that_is_not_a_mocap_body_or_beside_a_pa
     with pytest.raises(drive.DriveError, match="config 'target_body': 'body' is not a mocap"
                                                " body"):
         drive.with_drive(butterfly, cfg)
-    marked = drive.with_target(butterfly, np.zeros(3))
-    cfg = drive.plugin_config(marked, curve, rc.flight, fitness_name="follow", course_=moving)
+    cfg = drive.plugin_config(butterfly, curve, rc.flight, fitness_name="follow",
+                              course_=moving)
     with pytest.raises(drive.DriveError, match="give it without 'targets'"):
-        drive.with_drive(marked, {**cfg, "target_body": drive.TARGET_BODY})
+        drive.with_drive(butterfly, {**cfg, "target_body": drive.TARGET_BODY},
+                         target_m=np.zeros(3))
     with pytest.raises(drive.DriveError, match="fitness 'follow' needs a moving target"):
         drive.with_drive(butterfly, {**cfg, "target_interval": "0"})
     with pytest.raises(drive.DriveError, match="fitness 'waypoints' needs a course of points"):

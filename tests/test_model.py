@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from papilio.physics import aero, model, morphology
+from papilio.physics import aero, model, morphology, wings
 
 
 def test_preset_carries_the_papers_numbers():
@@ -197,10 +197,10 @@ def test_wing_thickness_only_where_the_flat_plate_is_rejected():
         vertices, faces = morphology.wing_mesh(params, -1)
         mass = params.wing_mass_kg
         _, flat = morphology.plate_inertia(vertices, faces, mass)
-        _, used = model._wing_inertia(vertices, faces, mass)
+        _, used = wings.wing_inertia(vertices, faces, mass)
         if not thick:
             np.testing.assert_array_equal(used, flat)
             continue
-        across = mass * model.WING_THICKNESS_M**2 / 12  # in-plane axes gain m t^2 / 12
+        across = mass * wings.WING_THICKNESS_M**2 / 12  # in-plane axes gain m t^2 / 12
         np.testing.assert_allclose(np.diag(used) - np.diag(flat), [across, across, 0],
                                    rtol=1e-6, atol=1e-9 * across)

@@ -189,10 +189,17 @@ def external(config: dict[str, str], controller: controllers.ControllerParams
 
 
 def with_drive(butterfly: model.ButterflyModel, config: dict[str, str],
-               start: tuple[np.ndarray, np.ndarray] | None = None) -> model.ButterflyModel:
+               start: tuple[np.ndarray, np.ndarray] | None = None,
+               target_m: np.ndarray | None = None) -> model.ButterflyModel:
     """The butterfly with a papilio.drive instance of config, recompiled; with
-    start, (qpos, qvel) of a flight's start as the keyframe 'start'."""
+    start, (qpos, qvel) of a flight's start as the keyframe 'start'; with target_m,
+    a mocap body TARGET_BODY there (world, m) for config target_body: a sphere of
+    TARGET_MARKER_M that touches nothing."""
     spec = butterfly.spec.copy()
+    if target_m is not None:
+        target = spec.worldbody.add_body(name=TARGET_BODY, mocap=True, pos=list(target_m))
+        target.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[TARGET_MARKER_M, 0, 0],
+                        contype=0, conaffinity=0, rgba=[1.0, 0.5, 0.0, 0.8])
     spec.activate_plugin(PLUGIN_NAME)
     spec.add_plugin(name=INSTANCE, plugin_name=PLUGIN_NAME, active=True).config = config
     if start is not None:
@@ -205,39 +212,26 @@ def with_drive(butterfly: model.ButterflyModel, config: dict[str, str],
     return dataclasses.replace(butterfly, spec=spec, model=compiled)
 
 
-def with_target(butterfly: model.ButterflyModel, position_m: np.ndarray
-                ) -> model.ButterflyModel:
-    """The butterfly with a mocap body TARGET_BODY at position_m (world, m): a
-    sphere of TARGET_MARKER_M that touches nothing, for config target_body."""
-    spec = butterfly.spec.copy()
-    target = spec.worldbody.add_body(name=TARGET_BODY, mocap=True, pos=list(position_m))
-    target.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[TARGET_MARKER_M, 0, 0],
-                    contype=0, conaffinity=0, rgba=[1.0, 0.5, 0.0, 0.8])
-    return dataclasses.replace(butterfly, spec=spec, model=spec.compile())
-
-
 def standalone(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve,
                run_config: "config.RunConfig", weights: np.ndarray | None = None
                ) -> model.ButterflyModel:
     """The butterfly of a run config that flies on its own in any MuJoCo host:
     the drive with the config's network and weights (None: flapping only), the
     run's fitness summed (optimize.fitness, with weights), and the flight's
-    start as keyframe 'start'. A moving target (the follow task) is the mocap
-    body TARGET_BODY, at the start where the task's path starts; the drive reads
-    it at each control period, so a host (or a user dragging it in MuJoCo's
-    viewer) moves the target."""
+    start as keyframe 'start'. A moving target (the follow task) is the mocap body
+    TARGET_BODY where the task's path starts; the drive reads it each control
+    period, so a host (or a user dragging it in MuJoCo's viewer) moves it."""
     controller = run_config.controller if weights is not None else None
     fitness_name = run_config.optimize.fitness if weights is not None else "none"
     course_ = run_config.task.course if run_config.task.flies_course else None
     flights = Flights(butterfly, curve, run_config.flight, nthread=1)
     start = (flights.initial_qpos(), flights.initial_qvel())
-    target_body = None
-    if course_ is not None and course_.moving:
-        butterfly = with_target(butterfly, flights.com(start[0]) + course_.points[0])
-        target_body = TARGET_BODY
+    moving = course_ is not None and course_.moving
+    target_m = flights.com(start[0]) + course_.points[0] if moving else None
     config = plugin_config(butterfly, curve, run_config.flight, controller, weights,
-                           fitness_name, run_config.cruise, course_, target_body)
-    return with_drive(butterfly, config, start)
+                           fitness_name, run_config.cruise, course_,
+                           TARGET_BODY if moving else None)
+    return with_drive(butterfly, config, start, target_m)
 
 
 def instance(model_: mujoco.MjModel) -> int:

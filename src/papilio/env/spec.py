@@ -92,6 +92,7 @@ same state), and close() frees the Batch and the renderers.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -101,6 +102,9 @@ from papilio.config import schema as config
 from papilio.flight import course
 from papilio.flight.params import ALTITUDE, COMPLETE, NUMERICAL, TIME, FlightParams
 from papilio.tasks import registry as tasks
+
+if TYPE_CHECKING:
+    import mujoco
 
 ENVS = {"papilio/Cruise-v0": "cruise", "papilio/Waypoints-v0": "waypoints",
         "papilio/Follow-v0": "follow"}
@@ -182,3 +186,40 @@ def checked_actions(actions, shape: tuple[int, ...]) -> np.ndarray:
         raise EnvError(f"the action holds {array[where]} at {list(where)}: each of its"
                        f" {shape} commands must be a finite number in [-1, 1]")
     return np.clip(array, -1.0, 1.0)
+
+
+def checked_reset_options(options: dict, count: int, num_envs: int, ntarget: int, task: str,
+                          model: "mujoco.MjModel") -> dict[str, np.ndarray]:
+    """reset()'s options for count butterflies of an env of num_envs, whose task flies a
+    course of ntarget points (0: none), checked, each as (count, ...) rows; raises
+    EnvError naming an unknown option, or one of the wrong shape or not finite."""
+    if not isinstance(options, dict):
+        raise EnvError(f"options must be a dict, got {type(options).__name__}")
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    if unknown:
+        raise EnvError(f"unknown reset option(s) {', '.join(map(repr, unknown))}; the"
+                       f" env takes: {', '.join(RESET_OPTIONS)}")
+    if "qvel" in options and "velocity_m_s" in options:
+        raise EnvError("give the start's velocity as velocity_m_s or within qvel, not both")
+    if "targets_m" in options and not ntarget:
+        raise EnvError(f"the reset option targets_m is a course: the {task} task flies none")
+    shapes = {"targets_m": (ntarget, 3), "velocity_m_s": (3,), "qpos": (model.nq,),
+              "qvel": (model.nv,)}
+    units = {"targets_m": "m", "velocity_m_s": "m/s", "qpos": "MuJoCo's qpos",
+             "qvel": "MuJoCo's qvel"}
+    given = {}
+    for name, value in options.items():
+        shape = shapes[name]
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            array = None
+        if array is None or array.shape not in (shape, (count, *shape)):
+            rows = f" or ({count}, {', '.join(map(str, shape))})" if num_envs > 1 else ""
+            got = "" if array is None else f", got shape {array.shape}"
+            raise EnvError(f"the reset option {name} must have shape {shape}{rows}"
+                           f" ({units[name]}){got}")
+        if not np.isfinite(array).all():
+            raise EnvError(f"the reset option {name} must hold finite numbers ({units[name]})")
+        given[name] = np.broadcast_to(array, (count, *shape))
+    return given

@@ -17,9 +17,10 @@ from papilio.config import factory
 from papilio.config import schema as config
 from papilio.control import signals
 from papilio.env.rendering import Frames, add_course, quiet_mujoco
-from papilio.env.spec import (ACTIONS, DEFAULT_DURATION_S, ENVS, OBSERVATION_BOUNDS, REASONS,
-                              RESET_OPTIONS, STEP_LIMIT, TIME_ROUNDING_S, EnvError,
-                              checked_actions, run_config_for)
+from papilio.env.spec import (ACTIONS, DEFAULT_DURATION_S, ENVS,
+                              OBSERVATION_BOUNDS, REASONS, STEP_LIMIT,
+                              TIME_ROUNDING_S, EnvError, checked_actions,
+                              checked_reset_options, run_config_for)
 from papilio.flight import course, observation
 from papilio.flight.params import NUMERICAL, TIME
 from papilio.physics import engine_timer
@@ -201,7 +202,8 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
                                         self.fixed_course, flight=self.run_config.flight,
                                         spread_m_s=self.start_spread_m_s,
                                         shape=self.run_config.task.course_shape)
-        given = self._reset_options(options or {}, len(ids))
+        given = checked_reset_options(options or {}, len(ids), self.num_envs,
+                                      self.ntarget, self.task.name, self.model)
         points = given.get("targets_m", start.points_m)
         velocity = given.get("velocity_m_s", start.velocity_m_s)
         self.sim.reset(ids=ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
@@ -215,42 +217,6 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         self._done[ids] = False
         self._elapsed[ids] = 0
         self._progress[ids] = self.task.progress(self._snapshot(ids))
-
-    def _reset_options(self, options: dict, count: int) -> dict[str, np.ndarray]:
-        """reset()'s options, checked, each as (count, ...) rows; raises EnvError
-        naming an unknown option, or one of the wrong shape or not finite."""
-        if not isinstance(options, dict):
-            raise EnvError(f"options must be a dict, got {type(options).__name__}")
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
-        if unknown:
-            raise EnvError(f"unknown reset option(s) {', '.join(map(repr, unknown))}; the"
-                           f" env takes: {', '.join(RESET_OPTIONS)}")
-        if "qvel" in options and "velocity_m_s" in options:
-            raise EnvError("give the start's velocity as velocity_m_s or within qvel, not both")
-        if "targets_m" in options and not self.ntarget:
-            raise EnvError(f"the reset option targets_m is a course: the {self.task.name}"
-                           " task flies none")
-        shapes = {"targets_m": (self.ntarget, 3), "velocity_m_s": (3,),
-                  "qpos": (self.model.nq,), "qvel": (self.model.nv,)}
-        units = {"targets_m": "m", "velocity_m_s": "m/s", "qpos": "MuJoCo's qpos",
-                 "qvel": "MuJoCo's qvel"}
-        given = {}
-        for name, value in options.items():
-            shape = shapes[name]
-            try:
-                array = np.asarray(value, dtype=float)
-            except (TypeError, ValueError):
-                array = None
-            if array is None or array.shape not in (shape, (count, *shape)):
-                rows = f" or ({count}, {', '.join(map(str, shape))})" if self.num_envs > 1 else ""
-                got = "" if array is None else f", got shape {array.shape}"
-                raise EnvError(f"the reset option {name} must have shape {shape}{rows}"
-                               f" ({units[name]}){got}")
-            if not np.isfinite(array).all():
-                raise EnvError(f"the reset option {name} must hold finite numbers"
-                               f" ({units[name]})")
-            given[name] = np.broadcast_to(array, (count, *shape))
-        return given
 
     def _course_progress(self) -> np.ndarray:
         """(n,) each flight's progress as the task counts it (waypoints: k + (1 - d / l),

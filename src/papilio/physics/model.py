@@ -22,7 +22,7 @@ import numpy as np
 
 from papilio import parameters
 from papilio.parameters import param
-from papilio.physics import aero, body_looks, looks, morphology, strips
+from papilio.physics import aero, body_looks, looks, morphology, wings
 
 BODY = "body"
 ABDOMEN = "abdomen"
@@ -272,11 +272,11 @@ def _add_wing(spec: mujoco.MjSpec, body: mujoco.MjsBody, butterfly: morphology.B
     hx, hy, hz = butterfly.hinge_pos_m
     wing = body.add_body(name=wing_name, pos=[hx, side * hy, hz])
     vertices, faces = morphology.wing_mesh(butterfly, side)
-    com, inertia = _wing_inertia(vertices, faces, butterfly.wing_mass_kg)
+    com, inertia = wings.wing_inertia(vertices, faces, butterfly.wing_mass_kg)
     wing.explicitinertial = True
     wing.mass = butterfly.wing_mass_kg
     wing.ipos = com
-    wing.fullinertia = _full(inertia)
+    wing.fullinertia = wings.full_inertia(inertia)
     # flapping about the long axis: +x raises the left wing, -x the right
     wing.add_joint(name=flap, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[side, 0, 0],
                    range=list(butterfly.flap_range_rad),
@@ -304,48 +304,6 @@ def _add_wing(spec: mujoco.MjSpec, body: mujoco.MjsBody, butterfly: morphology.B
         aero.attach(wing, instance)
 
 
-WING_THICKNESS_M = 1e-5
-"""Membrane thickness given to a wing whose flat-plate inertia MuJoCo rejects, m.
-Assumption: the order of a wing membrane's thickness; it changes the moments
-by about 3e-8 of themselves."""
-
-
-def _wing_inertia(vertices: np.ndarray, faces: np.ndarray, mass_kg: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """The wing's centre of mass and inertia: a flat plate's, or, where rounding
-    puts the flat plate's principal moments just past A + B = C (which MuJoCo's
-    compiler rejects, as it does for fine wing meshes), a plate WING_THICKNESS_M
-    thick."""
-    com, inertia = morphology.plate_inertia(vertices, faces, mass_kg)
-    probe = mujoco.MjSpec()
-    body = probe.worldbody.add_body(mass=mass_kg, explicitinertial=True,
-                                    fullinertia=_full(inertia))
-    body.add_freejoint()
-    try:
-        probe.compile()
-    except ValueError:
-        com, inertia = morphology.plate_inertia(vertices, faces, mass_kg, WING_THICKNESS_M)
-    return com, inertia
-
-
-def _full(inertia: np.ndarray) -> list[float]:
-    """MuJoCo's fullinertia (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) of a 3 x 3 tensor."""
-    return [inertia[0, 0], inertia[1, 1], inertia[2, 2],
-            inertia[0, 1], inertia[0, 2], inertia[1, 2]]
-
-
-def wing_area_m2(butterfly: morphology.ButterflyParams) -> float:
-    """One wing's area, m^2: that of its panel mesh."""
-    vertices, faces = morphology.wing_mesh(butterfly)
-    return float(morphology.triangle_areas(vertices, faces).sum())
-
-
-def mean_wing_chord_m(butterfly: morphology.ButterflyParams) -> float:
-    """A wing's mean chord, m: its area over its length (the largest distance of
-    its outline from the root)."""
-    return wing_area_m2(butterfly) / butterfly.wing_length_m
-
-
 def _with_wing_chord(butterfly: morphology.ButterflyParams, params: aero.AeroParams
                      ) -> aero.AeroParams:
     """params for the plugin: where the rotational force or added mass needs a
@@ -354,7 +312,7 @@ def _with_wing_chord(butterfly: morphology.ButterflyParams, params: aero.AeroPar
     broad butterfly wing)."""
     if params.chord_m > 0 or not (params.rotational or params.added_mass):
         return params
-    return dataclasses.replace(params, chord_m=mean_wing_chord_m(butterfly))
+    return dataclasses.replace(params, chord_m=wings.mean_wing_chord_m(butterfly))
 
 
 def _check_added_mass(butterfly: morphology.ButterflyParams, params: aero.AeroParams) -> None:
@@ -367,7 +325,7 @@ def _check_added_mass(butterfly: morphology.ButterflyParams, params: aero.AeroPa
     aero.added_inertia holds the wings' air in the mass matrix instead.
     """
     params = _with_wing_chord(butterfly, params)
-    added = 0.25 * math.pi * params.rho_kg_m3 * params.chord_m * wing_area_m2(butterfly)
+    added = 0.25 * math.pi * params.rho_kg_m3 * params.chord_m * wings.wing_area_m2(butterfly)
     mass = butterfly.wing_mass_kg
     if added >= mass:
         raise ModelError(
@@ -378,33 +336,11 @@ def _check_added_mass(butterfly: morphology.ButterflyParams, params: aero.AeroPa
             " instead), or make the wing heavier than the air it carries")
 
 
-FEATHER_AXIS = np.array([0.0, -1.0, 0.0])
-"""The feathering hinge's axis in the wing's frame, through its root: the wing's span axis."""
-
-
-def flap_axis(side: int) -> np.ndarray:
-    """The flapping hinge's axis in the wing's frame (side +1 left, -1 right), through its root."""
-    return np.array([float(side), 0.0, 0.0])
-
-
-def wing_added_inertia(butterfly: morphology.ButterflyParams, params: aero.AeroParams,
-                       side: int = +1) -> tuple[float, float]:
-    """The air that one wing carries, as its added inertia about its flapping and
-    feathering hinges (kg m^2), from params.strips strips across the feathering axis
-    (papilio.physics.strips.added_inertia), in the pose of zero joint angles."""
-    vertices, faces = morphology.wing_mesh(butterfly, side)
-    root = np.zeros(3)
-    cut = strips.sheet_strips(vertices, faces, root, FEATHER_AXIS, params.strips)
-    rho = params.rho_kg_m3
-    return (strips.added_inertia(cut, rho, root, flap_axis(side)),
-            strips.added_inertia(cut, rho, root, FEATHER_AXIS))
-
-
 def _add_wing_air(spec: mujoco.MjSpec, butterfly: morphology.ButterflyParams,
                   params: aero.AeroParams) -> None:
     """aero.added_inertia: each wing's added inertia as the armature of its hinges."""
     for side, flap, feather in zip((+1, -1), FLAP_JOINTS, FEATHER_JOINTS):
-        flap_inertia, feather_inertia = wing_added_inertia(butterfly, params, side)
+        flap_inertia, feather_inertia = wings.wing_added_inertia(butterfly, params, side)
         spec.joint(flap).armature = flap_inertia
         spec.joint(feather).armature = feather_inertia
 

@@ -285,6 +285,13 @@ def test_weights_of_another_network_are_refused_before_any_point(tmp_path, capsy
     assert not (tmp_path / "out").exists()
 
 
+def _cmdline(pid: str) -> bytes:
+    try:
+        return pathlib.Path(f"/proc/{pid}/cmdline").read_bytes()
+    except FileNotFoundError:  # gone between the listing and the read
+        return b""
+
+
 def test_a_worker_killed_midway_stops_the_sweep_with_a_message(tmp_path):
     spec = write_spec(tmp_path, """
 [base.flight]
@@ -303,8 +310,9 @@ altitude_limit_m = 1000.0
     workers = []
     while time.time() < deadline and not workers:
         pids = children.read_text().split() if children.exists() else []
-        workers = [pid for pid in pids if b"resource_tracker" not in pathlib.Path(
-            f"/proc/{pid}/cmdline").read_bytes()]  # spawn also starts a resource tracker
+        # A pool worker runs spawn_main; the resource tracker that spawn also starts does
+        # not, and a child not yet exec'd still shows this process's command line.
+        workers = [pid for pid in pids if b"--multiprocessing-fork" in _cmdline(pid)]
         time.sleep(0.05)
     assert workers, "no worker process started"
     time.sleep(1.0)  # into its first point

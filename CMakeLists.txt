@@ -41,7 +41,8 @@ add_library(papilio_plugins MODULE
   csrc/drive/curve.c
   csrc/drive/flight.c
   csrc/drive/network.c
-  csrc/drive/plugin.c)
+  csrc/drive/plugin.c
+  csrc/drive/reward.c)
 target_include_directories(papilio_plugins PRIVATE "${MUJOCO_DIR}/include" csrc)
 target_link_libraries(papilio_plugins PRIVATE m)
 if(APPLE)

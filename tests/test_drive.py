@@ -551,11 +551,19 @@ def test_the_external_mode_takes_the_hosts_commands_and_nothing_of_a_network(but
     m = drive.with_drive(butterfly, cfg).model
     data = mujoco.MjData(m)
     state = data.plugin_state[drive.state_slice(m)]
-    assert state[drive.WEIGHTS:].tolist() == [0, 0, 0, 0, 1, 1]  # nominal until written
-    state[drive.WEIGHTS:] = [0.1, 0.2, 0.0, 0.0, 1.0, 1.0]  # feathering, rad
+    assert state[drive.WEIGHTS:].tolist() == [0] * 6  # nominal until written
+    low, high = m.joint(model.FEATHER_JOINTS[0]).range
+    # actions: feathering a quarter of the way down, half way up; nominal stroke
+    state[drive.WEIGHTS:] = [-0.25, 0.5, 0.0, 0.0, 0.0, 0.0]
     for _ in range(40):
         mujoco.mj_step(m, data)
-    np.testing.assert_allclose(data.ctrl[list(butterfly.feather_ctrl)], [0.1, 0.2])
+    np.testing.assert_allclose(data.ctrl[list(butterfly.feather_ctrl)],
+                               [0.25 * low, 0.5 * high], rtol=1e-15)
+    state[drive.WEIGHTS:] = [-7.0, 3.0, 0.0, 0.0, 0.0, 0.0]  # clipped to [-1, 1]
+    for _ in range(40):
+        mujoco.mj_step(m, data)
+    np.testing.assert_allclose(data.ctrl[list(butterfly.feather_ctrl)], [low, high],
+                               rtol=1e-15)
     with pytest.raises(drive.DriveError, match="config 'weights' does not apply to network"
                                                " external"):
         drive.with_drive(butterfly, {**cfg, "weights": "0"})

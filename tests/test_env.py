@@ -8,8 +8,11 @@ from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
 from papilio import env
 from papilio.compiled import drive
-from papilio.config import factory
+from papilio.config import factory, fast
+from papilio.config import schema as config
 from papilio.flight import course
+
+from test_env_twin import python_twin
 
 COURSE = [[0.3, 0.0, 0.0], [0.6, 0.1, 0.0], [0.8, 0.3, 0.0]]
 
@@ -63,8 +66,9 @@ def test_a_zero_action_flies_the_compiled_paths_flapping_only_flight():
     # the rewards telescope: the progress at the end (0 at the start), plus the bonus
     passed = int(np.isfinite(reached).sum())
     bonus = (rc.flight.duration_s - reached[-1]) / rc.flight.duration_s if passed == 3 else 0.0
-    progress = vector._course_progress()
+    progress = vector._plugin[:, vector._state.start + drive.PROGRESS]
     np.testing.assert_allclose(rewards, progress + bonus, atol=1e-12)
+    np.testing.assert_array_equal(progress, vector.task.progress(python_twin(vector)[1]))
     assert passed >= 1 and rewards[0] >= 1
 
 
@@ -94,13 +98,25 @@ def test_the_vector_env_resets_an_ended_butterfly_on_the_next_step():
 
 
 def test_actions_map_onto_the_command_ranges():
-    vector = env.ButterflyVectorEnv(1, "cruise", duration_s=0.01, nthread=1)
-    low, nominal, high = vector._low, vector._nominal, vector._high
-    np.testing.assert_allclose(vector._commands(-np.ones(6)), low)
-    np.testing.assert_allclose(vector._commands(np.zeros(6)), nominal)
-    np.testing.assert_allclose(vector._commands(np.ones(6)), high)
-    clipped = env.checked_actions(5 * np.ones((1, 6)), (1, 6))  # a finite action out of range
-    np.testing.assert_allclose(vector._commands(clipped), [high])
+    """papilio.drive maps each action from [-1, 0] and [0, 1] onto [low, nominal] and
+    [nominal, high] of its command (here without the envs' stroke rate limits)."""
+    table = {"preset": "swallowtail", "flight": {"duration_s": 0.01, "altitude_limit_m": 0.3},
+             "controller": {"flap_amplitude_range": [0.6, 1.6]}, "task": {"name": "cruise"}}
+    vector = env.ButterflyVectorEnv(1, "cruise", run_config=fast.apply(config.from_dict(table)),
+                                    nthread=1)
+    low, high = vector.run_config.butterfly.feather_range_rad
+    offset = vector.run_config.controller.flap_offset_range_rad
+    state = vector._plugin[0, vector._state]
+    for action, feathering, offsets, amplitude in (
+            ([-1, 1, -1, 1, -1, -1], [low, high], offset, [0.6, 0.6]),
+            ([0.5, -0.5, 0, 0, 0, 0], [0.5 * high, 0.5 * low], [0, 0], [1, 1]),
+            ([-5, 5, -3, 3, -2, -2], [low, high], offset, [0.6, 0.6])):  # clipped
+        vector.reset(seed=0)
+        vector.step(np.array([action], dtype=float))
+        state = vector._plugin[0, vector._state]
+        np.testing.assert_allclose(state[drive.FEATHER], feathering, rtol=1e-15)
+        np.testing.assert_allclose(state[drive.OFFSET][[1, 3]], offsets, rtol=1e-15)
+        np.testing.assert_allclose(state[drive.AMPLITUDE][[1, 3]], amplitude, rtol=1e-15)
 
 
 def test_bad_arguments_are_refused():
@@ -186,9 +202,11 @@ def test_waypoints_rewards_sum_to_the_fitness_h_of_a_course_passed_whole():
     np.testing.assert_allclose(rewards.sum(), h, rtol=1e-12)
 
 
-def test_the_env_takes_rewards_and_ends_from_the_task(monkeypatch):
-    """No copy of a fitness formula, constant or status code in papilio.env: the shared
-    functions are called, and changing them changes the rewards."""
+def test_the_env_takes_rewards_and_ends_from_the_drive_and_the_task():
+    """No copy of a fitness formula, constant or status code in papilio.env: the drive
+    computes the rewards (tests/test_env_twin.py holds them to the tasks'), from the
+    config's cruise parameters and flight time."""
+    import dataclasses
     import pathlib
 
     from papilio.tasks import fitness
@@ -198,12 +216,16 @@ def test_the_env_takes_rewards_and_ends_from_the_task(monkeypatch):
                    "/ self._legs", "duration_s - last", "Status.COMPLETE", "status != 0",
                    "task == \"cruise\"", "task == \"waypoints\""):
         assert copied not in source, copied
-    monkeypatch.setattr(fitness.Cruise, "speed_factor", lambda self, speed: 0 * speed + 2.0)
-    vector = env.ButterflyVectorEnv(1, "cruise", duration_s=0.01, nthread=1)
-    rewards, _ = _episode(vector)
-    np.testing.assert_allclose(rewards, 2.0 * 1e-3 / 0.01, rtol=1e-9)  # level, 1 ms a step
-    monkeypatch.setattr(fitness, "course_progress", lambda passed, *rest: 0.0 * passed)
-    monkeypatch.setattr(fitness, "finishing_bonus", lambda passed, *rest: 0.0 * passed + 7.0)
-    vector = env.ButterflyVectorEnv(1, "waypoints", duration_s=0.01, nthread=1, targets_m=COURSE)
-    rewards, _ = _episode(vector)
-    np.testing.assert_array_equal(rewards, 7.0)
+    own = env.run_config_for("cruise", duration_s=0.02)
+    cruise = fitness.CruiseParams(target_speed_m_s=0.5, speed_tolerance_m_s=0.1)
+    vector = env.ButterflyVectorEnv(1, "cruise", nthread=1,
+                                    run_config=dataclasses.replace(own, cruise=cruise))
+    vector.reset(seed=0)
+    for _ in range(5):
+        _, reward, _, _, info = vector.step(np.zeros((1, 6)))
+    forward, _ = vector.flights.com_velocity_xz(np.array(vector._qpos), np.array(vector._qvel))
+    factor = fitness.Cruise(cruise, duration_s=0.02, dt_s=1e-3, mass_kg=3e-4).speed_factor(
+        forward)
+    np.testing.assert_allclose(info["reward_speed_factor"], factor, rtol=1e-12)
+    np.testing.assert_allclose(info["reward_level"], 1e-3 / 0.02, rtol=1e-9)  # level, 1 ms
+    np.testing.assert_allclose(reward, factor * 1e-3 / 0.02, rtol=1e-9)

@@ -11,21 +11,9 @@ from papilio.flight.params import ALTITUDE, COMPLETE, NUMERICAL, TIME, FlightPar
 from papilio.tasks import fitness, registry, task
 
 
-class _Flights:
-    """Stands in for Flights: the centre of mass is qpos[:, :3], its velocity qvel[:, :3]."""
-
-    @staticmethod
-    def com(qpos):
-        return qpos[:, :3]
-
-    @staticmethod
-    def com_velocity_xz(qpos, qvel):
-        return qvel[:, 0], qvel[:, 2]
-
-
 def _snapshot(com=np.zeros((2, 3)), velocity=np.zeros((2, 3)), **course_):
-    return task.Snapshot(_Flights(), np.asarray(com, float), np.asarray(velocity, float),
-                         com0_m=np.zeros((len(com), 3)), score_sum=np.zeros(len(com)), **course_)
+    com = np.asarray(com, float)
+    return task.Snapshot(com, np.asarray(velocity, float)[:, 0], np.zeros(len(com)), **course_)
 
 
 def test_the_registry_holds_one_instance_of_each_task():
@@ -85,8 +73,9 @@ def test_the_waypoints_progress_and_bonus_are_written_once():
     np.testing.assert_allclose(fitness.finishing_bonus(
         np.array([1, 2]), np.array([np.nan, 4.0]), 2, 10.0), [0.0, 0.6])
     points = np.array([[[1.0, 0, 0], [1.0, 1.0, 0]]] * 2)
-    now = _snapshot(com=[[0.25, 0, 0], [1.0, 1.0, 0]], passed=np.array([0, 2]), points_m=points,
-                    legs_m=course.legs(points), reached_s=np.array([[np.nan] * 2, [2.0, 4.0]]))
+    now = _snapshot(com=[[0.25, 0, 0], [1.0, 1.0, 0]], passed=np.array([0, 2]),
+                    distance_m=np.array([0.75, 0.0]), legs_m=course.legs(points),
+                    last_reached_s=np.array([np.nan, 4.0]))
     waypoints = registry.TASKS["waypoints"]
     progress = waypoints.progress(now)
     np.testing.assert_allclose(progress, [0.25, 2.0])

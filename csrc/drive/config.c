@@ -229,6 +229,20 @@ static int read_limits(const mjModel* m, int instance, Drive* drive) {
                 " 'altitude_tolerance' must be > 0");
     return -1;
   }
+  drive->duration = 10.0;
+  drive->target_speed = 1.5;
+  drive->speed_tolerance = 0.5;
+  if (config_exact(m, instance, DRIVE_PLUGIN, "duration", &drive->duration, 1, 0) ||
+      config_exact(m, instance, DRIVE_PLUGIN, "target_speed", &drive->target_speed, 1, 0) ||
+      config_exact(m, instance, DRIVE_PLUGIN, "speed_tolerance", &drive->speed_tolerance, 1,
+                   0)) {
+    return -1;
+  }
+  if (!(drive->duration > 0 && drive->target_speed > 0 && drive->speed_tolerance > 0)) {
+    mju_warning(DRIVE_PLUGIN ": config 'duration' (s), 'target_speed' and 'speed_tolerance'"
+                " (m/s) must be > 0");
+    return -1;
+  }
   return 0;
 }
 

@@ -39,10 +39,14 @@ static double* commands_of(Commands* commands, int kind) {
                                 : commands->amplitude;
 }
 
-// network external: the host's commands, in their ranges.
+// network external: the host's actions, each clipped to [-1, 1] and mapped linearly
+// from [-1, 0] and [0, 1] onto [low, nominal] and [nominal, high] of its command's range
+// (papilio.env's actions).
 static void external_commands(const Drive* drive, const mjtNum* state, Commands* commands) {
   for (int o = 0; o < NEXTERNAL; o++) {
-    double y = fmin(fmax(state[STATE_WEIGHTS + o], drive->low[o]), drive->high[o]);
+    double a = fmin(fmax(state[STATE_WEIGHTS + o], -1.0), 1.0);
+    double nominal = drive->nominal[o];
+    double y = nominal + a * (a >= 0 ? drive->high[o] - nominal : nominal - drive->low[o]);
     int kind = output_kind(drive->output[o]), side = output_side(drive->output[o]);
     commands_of(commands, kind)[side] = y;
   }
@@ -92,12 +96,12 @@ static void observe_target(const mjData* d, const Drive* drive, const mjtNum* st
   value[IN_TARGET_DISTANCE] = distance;
 }
 
-// Every input's value (IN_*, unscaled) on the data's state at time.
+// Every input's value (IN_*, unscaled) on the data's state at time (the target's
+// four 0 without a course), and the body's centre of mass (world, m) into com.
 static void observe(const mjData* d, const Drive* drive, const mjtNum* state, double time,
-                    double value[NINPUT_KIND]) {
+                    double value[NINPUT_KIND], double com[3]) {
   const mjtNum* qpos = d->qpos;
   const mjtNum* qvel = d->qvel;
-  double com[3];
   body_com(drive, qpos, com);
   value[IN_PITCH] = body_pitch(qpos + drive->qpos_free + 3);
   value[IN_ALTITUDE] = com[2] - state[STATE_COM0 + 2];
@@ -118,7 +122,18 @@ static void observe(const mjData* d, const Drive* drive, const mjtNum* state, do
   value[IN_YAW_RATE] = v[5];
   if (drive->ntarget || drive->target_mocap >= 0) {
     observe_target(d, drive, state, time, com, value);
+  } else {
+    value[IN_TARGET_FORWARD] = value[IN_TARGET_LEFT] = value[IN_TARGET_UP] = 0.0;
+    value[IN_TARGET_DISTANCE] = 0.0;
   }
+}
+
+// The inputs and the centre of mass (relative to the start) on the data's state at
+// time into state's STATE_OBSERVED and STATE_COM.
+void observe_state(const mjData* d, const Drive* drive, mjtNum* state, double time) {
+  double com[3];
+  observe(d, drive, state, time, state + STATE_OBSERVED, com);
+  for (int j = 0; j < 3; j++) state[STATE_COM + j] = com[j] - state[STATE_COM0 + j];
 }
 
 // The network's outputs on the inputs' values, mapped onto their ranges, into
@@ -198,8 +213,8 @@ void control(const mjModel* m, const mjData* d, const Drive* drive0, mjtNum* sta
   if (drive->network == NET_EXTERNAL) {
     external_commands(drive, state, &commands);
   } else if (drive->network != NET_NONE) {
-    double value[NINPUT_KIND];
-    observe(d, drive, state, time, value);
+    double value[NINPUT_KIND], com[3];
+    observe(d, drive, state, time, value, com);
     network_commands(d, drive, state, value, &commands);
   }
   store_commands(drive, &commands, state);

@@ -74,7 +74,18 @@
 //   22 last control step, 23 last counted step, 24 started (1 after time 0),
 //   25 the course's next point, 26 closest approach to it (m),
 //   27-28 the feathering commands before the latest, left and right (rad),
-//   29... the network's weights (nweight), then when each point was passed
+//   29 the abdomen's target (rad),
+//   30-43 every input of the network (IN_* order, each in its unit, unscaled) on the
+//     state that the latest control period starts from: written after the step
+//     that ends a period and at the flight's start, for every network ("external"
+//     too), so that a host reads what a network would observe (papilio.env);
+//     the target's four are 0 without a course,
+//   44-46 the body's centre of mass then, relative to the start (world, m),
+//   47 the step of that observation,
+//   48 the reward's progress then (reward.c: the score, or on a course of points
+//     k + (1 - d / l)), 49 the reward of the control period that ended there,
+//   50-51 its terms (reward.c; 0 where the reward has fewer),
+//   52... the network's weights (nweight), then when each point was passed
 //   (s, NaN until then; ntarget), then the points (x y z each; ntarget), set
 //   from config "targets" at reset: a host may give each simulation its own.
 //
@@ -86,7 +97,7 @@
 // attributes, but for those of the curve and the network), curve.c (the
 // flapping curve), network.c (the network's config and layers), control.c (a
 // control period's commands), flight.c (each step's commands, the flight's end
-// and sums).
+// and sums), reward.c (a control period's observation and reward for a host).
 #ifndef PAPILIO_DRIVE_DRIVE_H_
 #define PAPILIO_DRIVE_DRIVE_H_
 
@@ -113,7 +124,12 @@ enum {
   STATE_CLOSEST,
   STATE_FEATHER_FROM,  // left, right
   STATE_ABDOMEN = STATE_FEATHER_FROM + 2,  // the abdomen's target, rad
-  STATE_WEIGHTS,
+  STATE_OBSERVED,  // every input (IN_*, unscaled) at the latest control period's start
+  STATE_COM = STATE_OBSERVED + 14,  // the centre of mass then, relative to the start (m)
+  STATE_LAST_OBSERVED = STATE_COM + 3,  // the step of the latest observation
+  STATE_PROGRESS,  // the reward's progress at the latest control period's start
+  STATE_REWARD,    // the latest control period's reward, then its two terms
+  STATE_WEIGHTS = STATE_REWARD + 3,
 };
 
 // A flight's status (STATE_STATUS); plugin.c exports their names.
@@ -130,6 +146,8 @@ enum { IN_PITCH = 0, IN_ALTITUDE, IN_FLAP, IN_FLAP_STATE, IN_FORWARD, IN_VERTICA
 // the abdomen's pitch (a kind of its own, NKIND, for the body)
 enum { OUT_FEATHERING = 0, OUT_OFFSET, OUT_AMPLITUDE, NKIND, NWING_OUTPUT = NKIND * 3,
        OUT_ABDOMEN = NWING_OUTPUT, NOUTPUT_KIND };
+
+_Static_assert(STATE_COM - STATE_OBSERVED == NINPUT_KIND, "STATE_OBSERVED holds every input");
 
 #define MAX_LAYERS 16
 #define MAX_UNITS 1024
@@ -167,6 +185,8 @@ typedef struct {
   // termination and sums
   double altitude_limit, divergence_speed, level_band, altitude_tolerance, course_tolerance;
   int fitness;
+  // the reward (reward.c): the flight time that it is a share of, s; the cruise's speed
+  double duration, target_speed, speed_tolerance;
   // the course: ntarget points (in plugin_state), 0: none
   int ntarget;
   double target_radius;
@@ -219,6 +239,12 @@ void target_at(const mjData* d, const Drive* drive, const mjtNum* state, double 
                double point[3]);
 void control(const mjModel* m, const mjData* d, const Drive* drive, mjtNum* state,
              double time);
+void observe_state(const mjData* d, const Drive* drive, mjtNum* state, double time);
+
+// reward.c: the reward's progress on the state (at a control period's start); the
+// observation, the progress and the reward of the control period that ends at step.
+double reward_progress(const Drive* drive, const mjtNum* state);
+void period_end(const mjData* d, const Drive* drive, mjtNum* state, double step);
 
 // flight.c: the plugin's compute and advance callbacks.
 void drive_compute(const mjModel* m, mjData* d, int instance, int capability_bit);

@@ -56,7 +56,11 @@ void drive_compute(const mjModel* m, mjData* d, int instance, int capability_bit
   if (!drive) return;
   mjtNum* state = d->plugin_state + m->plugin_stateadr[instance];
   double step = round(d->time / drive->dt);
-  if (step == 0 || !state[STATE_STARTED]) drive_start(m, d, drive, state);
+  if (step == 0 || !state[STATE_STARTED]) {
+    drive_start(m, d, drive, state);
+    observe_state(d, drive, state, step * drive->dt);
+    state[STATE_PROGRESS] = reward_progress(drive, state);
+  }
   int within = (int)fmod(step, drive->control_steps);
   if (within == 0 && step != state[STATE_LAST_CONTROL]) {
     control(m, d, drive, state, step * drive->dt);
@@ -149,16 +153,10 @@ static void walk_course(const Drive* drive, mjtNum* state, const double com[3], 
   }
 }
 
-// After the step: check the new state and add the step to the sums.
-void drive_advance(const mjModel* m, mjData* d, int instance) {
-  const Drive* drive = (const Drive*)d->plugin_data[instance];
-  if (!drive) return;
-  mjtNum* state = d->plugin_state + m->plugin_stateadr[instance];
-  double step = round(d->time / drive->dt);
-  if (state[STATE_STATUS] != FLYING || !state[STATE_STARTED] ||
-      step <= state[STATE_LAST_STEP]) {
-    return;
-  }
+// The step's bookkeeping of a flight still flying: check the new state, add the step
+// to the sums, walk the course.
+static void keep_sums(const mjModel* m, const mjData* d, const Drive* drive, mjtNum* state,
+                      double step) {
   state[STATE_LAST_STEP] = step;
   state[STATE_STATUS] = step_status(m, d, drive);
   if (state[STATE_STATUS] != FLYING) {
@@ -176,4 +174,20 @@ void drive_advance(const mjModel* m, mjData* d, int instance) {
     state[STATE_STATUS] = LEFT_BAND;
   }
   walk_course(drive, state, com, step);
+}
+
+// After the step: the flight's bookkeeping (once per step, while it flies), and at the
+// end of a control period, ended flights too, what the next period starts from.
+void drive_advance(const mjModel* m, mjData* d, int instance) {
+  const Drive* drive = (const Drive*)d->plugin_data[instance];
+  if (!drive) return;
+  mjtNum* state = d->plugin_state + m->plugin_stateadr[instance];
+  if (!state[STATE_STARTED]) return;
+  double step = round(d->time / drive->dt);
+  if (state[STATE_STATUS] == FLYING && step > state[STATE_LAST_STEP]) {
+    keep_sums(m, d, drive, state, step);
+  }
+  if (fmod(step, drive->control_steps) == 0 && step > state[STATE_LAST_OBSERVED]) {
+    period_end(d, drive, state, step);
+  }
 }

@@ -17,7 +17,8 @@ static const char* kAttributes[] = {
     "command_shape", "network", "layers", "inputs", "scales", "outputs", "mirror", "offset_range",
     "amplitude_range", "stroke_rate", "weights", "altitude_limit", "divergence_speed", "fitness",
     "level_band", "altitude_tolerance", "course_tolerance", "targets", "target_radius",
-    "abdomen", "target_interval", "target_body"};
+    "abdomen", "target_interval", "target_body", "duration", "target_speed",
+    "speed_tolerance"};
 #define NATTRIBUTE ((int)(sizeof(kAttributes) / sizeof(kAttributes[0])))
 
 // The named slots of plugin_state before STATE_WEIGHTS: name, offset, size.
@@ -43,6 +44,11 @@ static const struct {
     {"closest", STATE_CLOSEST, 1},
     {"feather_from", STATE_FEATHER_FROM, 2},
     {"abdomen", STATE_ABDOMEN, 1},
+    {"observed", STATE_OBSERVED, NINPUT_KIND},
+    {"com", STATE_COM, 3},
+    {"last_observed", STATE_LAST_OBSERVED, 1},
+    {"progress", STATE_PROGRESS, 1},
+    {"reward", STATE_REWARD, 3},
 };
 #define NSTATE_SLOT ((int)(sizeof(kStateSlots) / sizeof(kStateSlots[0])))
 
@@ -95,10 +101,6 @@ static void drive_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_dat
     double* points = plugin_state + STATE_WEIGHTS + nweight + ntarget;
     config_peek(m, instance, "targets", points, 3 * ntarget);
   }
-  const char* network = mj_getPluginConfig(m, instance, "network");
-  if (network && strcmp(network, "external") == 0 && nweight == NEXTERNAL) {
-    plugin_state[STATE_WEIGHTS + 4] = plugin_state[STATE_WEIGHTS + 5] = 1.0;  // amplitude 1
-  }
 }
 
 void drive_register(void) {
@@ -148,6 +150,11 @@ PAPILIO_EXPORT const char* papilio_drive_state_slot(int i, int* offset, int* siz
   *offset = kStateSlots[i].offset;
   *size = kStateSlots[i].size;
   return kStateSlots[i].name;
+}
+
+// The name of input kind i (the order of slot "observed"), or NULL if there is none.
+PAPILIO_EXPORT const char* papilio_drive_input_name(int i) {
+  return i >= 0 && i < NINPUT_KIND ? kInputNames[i] : NULL;
 }
 
 // The name of status code (the value of slot "status"), or NULL if there is none.

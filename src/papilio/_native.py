@@ -64,8 +64,9 @@ def library() -> ctypes.CDLL:
         lib.papilio_drive_state_slot.restype = ctypes.c_char_p
         lib.papilio_drive_state_slot.argtypes = [
                 ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int)]
-        lib.papilio_drive_status_name.restype = ctypes.c_char_p
-        lib.papilio_drive_status_name.argtypes = [ctypes.c_int]
+        for function in (lib.papilio_drive_status_name, lib.papilio_drive_input_name):
+            function.restype = ctypes.c_char_p
+            function.argtypes = [ctypes.c_int]
         for function in (lib.papilio_aero_attribute, lib.papilio_drive_attribute):
             function.restype = ctypes.c_char_p
             function.argtypes = [ctypes.c_int]
@@ -107,6 +108,15 @@ def drive_status_names() -> tuple[str, ...]:
     """The names of papilio.drive's status codes 0, 1, ... (plugin_state slot "status")."""
     lib, names = library(), []
     while (name := lib.papilio_drive_status_name(len(names))) is not None:
+        names.append(name.decode())
+    return tuple(names)
+
+
+def drive_input_names() -> tuple[str, ...]:
+    """The names of papilio.drive's input kinds, in the order of plugin_state slot
+    "observed" (papilio.control.signals.INPUTS' names)."""
+    lib, names = library(), []
+    while (name := lib.papilio_drive_input_name(len(names))) is not None:
         names.append(name.decode())
     return tuple(names)
 

@@ -73,6 +73,19 @@ FEATHER_FROM = _slot("feather_from")
 linear ramps from."""
 ABDOMEN = _slot("abdomen")
 """The abdomen's target, rad (0 for a butterfly without one)."""
+OBSERVED, COM = _slot("observed"), _slot("com")
+"""Every input (INPUT_NAMES' order, each in its field's unit, unscaled) and the body's
+centre of mass relative to the start (world, m) on the state that the latest control
+period starts from, written for every network, external too (what papilio.env
+observes)."""
+LAST_OBSERVED = _slot("last_observed")
+"""The step of OBSERVED and COM."""
+PROGRESS, REWARD = _slot("progress"), _slot("reward")
+"""The reward's progress at the latest control period's start, and the reward of the
+period that ended there, then its terms (csrc/drive/reward.c: papilio.tasks.task's
+rewards, each task's reward_terms in order, 0 past the last)."""
+INPUT_NAMES = _native.drive_input_names()
+"""The inputs of OBSERVED, in order (papilio.control.signals.INPUTS' names)."""
 WEIGHTS = _native.library().papilio_drive_weights_offset()
 """Where the network's weights start in the instance's plugin_state (a course's
 pass times, then its points, follow them)."""
@@ -122,7 +135,7 @@ def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve
         "flap": " ".join(model.FLAP_JOINTS),
         "feather": " ".join(model.FEATHER_JOINTS),
         **({"abdomen": model.ABDOMEN} if butterfly.abdomen_ctrl is not None else {}),
-        **parameters.plugin_config(flight, ("control_dt_s", "command_shape",
+        **parameters.plugin_config(flight, ("control_dt_s", "command_shape", "duration_s",
                                             "altitude_limit_m", "divergence_speed_m_s")),
         "fitness": fitness_name,
     }
@@ -135,8 +148,8 @@ def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve
     if fitness_name == "cruise":
         cruise = cruise or fitness.CruiseParams()
         config.update(parameters.plugin_config(
-            cruise, ("altitude_tolerance_m",) + (("course_tolerance_m",)
-                                                 if cruise.course_tolerance_m > 0 else ())))
+            cruise, ("altitude_tolerance_m", "target_speed_m_s", "speed_tolerance_m_s")
+            + (("course_tolerance_m",) if cruise.course_tolerance_m > 0 else ())))
     if course_ is not None:
         config["target_radius"] = repr(float(course_.radius_m))
         if target_body is not None:
@@ -172,15 +185,17 @@ def plugin_config(butterfly: model.ButterflyModel, curve: flapping.FlappingCurve
 
 EXTERNAL = ("feathering_left", "feathering_right", "flap_offset_left", "flap_offset_right",
             "flap_amplitude_left", "flap_amplitude_right")
-"""The commands a host writes into plugin_state at WEIGHTS in the external mode,
-in order: rad, rad, rad, rad, factor, factor."""
+"""The commands a host sets through plugin_state at WEIGHTS in the external mode, in
+order, each as an action in [-1, 1] that the drive maps onto its range: feathering
+(rad), offset (rad), amplitude factor, each from [-1, 0] and [0, 1] linearly onto
+[low, nominal] and [nominal, high] (0: nominal, the curve unmodulated, feathering 0)."""
 
 
 def external(config: dict[str, str], controller: controllers.ControllerParams
              ) -> dict[str, str]:
     """config (plugin_config's, without a network) in the external mode: the host
-    sets the EXTERNAL commands before each control period, clipped to the ranges
-    of controller's offset and amplitude (and the feathering joint's)."""
+    writes the EXTERNAL actions in [-1, 1] before each control period, mapped onto
+    the ranges of controller's offset and amplitude (and the feathering joint's)."""
     if "network" in config:
         raise DriveError("the external mode replaces the network: give a config without one")
     return {**config, "network": "external",

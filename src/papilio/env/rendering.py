@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import os
 import sys
 import threading
@@ -22,26 +21,37 @@ _quiet_depth = 0
 _saved_warning = None
 
 
-@contextlib.contextmanager
-def quiet_mujoco():
-    """Inside the block, MuJoCo's warnings go nowhere (not to stdout, not to
-    MUJOCO_LOG.TXT): the env reads the simulations' warning counters instead.
-    MuJoCo's handler is the process's, so this holds for every thread while a
-    block runs; a handler of the caller's comes back when the last block ends."""
-    global _quiet_depth, _saved_warning
-    with _warning_lock:
-        if _quiet_depth == 0:
-            _saved_warning = mujoco.get_mju_user_warning()
-            mujoco.set_mju_user_warning(_ignore)
-        _quiet_depth += 1
-    try:
-        yield
-    finally:
+class _Quiet:
+    """quiet_mujoco()'s block (a class, not a generator: the envs enter one every step)."""
+
+    __slots__ = ()
+
+    def __enter__(self) -> None:
+        global _quiet_depth, _saved_warning
+        with _warning_lock:
+            if _quiet_depth == 0:
+                _saved_warning = mujoco.get_mju_user_warning()
+                mujoco.set_mju_user_warning(_ignore)
+            _quiet_depth += 1
+
+    def __exit__(self, *exception) -> None:
+        global _quiet_depth, _saved_warning
         with _warning_lock:
             _quiet_depth -= 1
             if _quiet_depth == 0:
                 mujoco.set_mju_user_warning(_saved_warning)
                 _saved_warning = None
+
+
+_QUIET = _Quiet()
+
+
+def quiet_mujoco() -> _Quiet:
+    """Inside the block, MuJoCo's warnings go nowhere (not to stdout, not to
+    MUJOCO_LOG.TXT): the env reads the simulations' warning counters instead.
+    MuJoCo's handler is the process's, so this holds for every thread while a
+    block runs; a handler of the caller's comes back when the last block ends."""
+    return _QUIET
 
 
 def _ignore(message: str) -> None:

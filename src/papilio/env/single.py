@@ -74,11 +74,11 @@ class ButterflyEnv(gymnasium.Env):
                            " to start the next one")
         observation, reward, terminated, truncated, info = self.vector._step(
             checked_actions(action, (len(ACTIONS),))[None])
-        self._ended = bool(terminated[0] or truncated[0])
+        terminated, truncated = bool(terminated[0]), bool(truncated[0])
+        self._ended = terminated or truncated
         if self.render_mode == "human":
             self.render()
-        return observation[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), \
-            _scalars(info)
+        return observation[0], float(reward[0]), terminated, truncated, _scalars(info)
 
     def render(self):
         """rgb_array: the frame (height, width, 3) uint8; human: the viewer shows the
@@ -130,4 +130,4 @@ class ButterflyEnv(gymnasium.Env):
 
 def _scalars(info: dict[str, np.ndarray]) -> dict:
     """The vector env's info of one butterfly as Python scalars (masks dropped)."""
-    return {key: value[0].item() for key, value in info.items() if not key.startswith("_")}
+    return {key: value[0].item() for key, value in info.items() if key[0] != "_"}

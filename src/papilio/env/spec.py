@@ -170,8 +170,9 @@ def episode_steps(flight: FlightParams) -> int:
 
 
 def checked_actions(actions, shape: tuple[int, ...]) -> np.ndarray:
-    """actions as a float array of shape (rows of ACTIONS), clipped to [-1, 1];
-    raises EnvError naming the shape expected for another shape, a non-number, NaN or inf."""
+    """actions as an array of shape (rows of ACTIONS), as given (papilio.drive clips each
+    to [-1, 1] as it maps it onto its command); raises EnvError naming the shape expected
+    for another shape, a non-number, NaN or inf."""
     array = np.asarray(actions)
     if array.shape != shape:
         rows = "" if len(shape) == 1 else f"one row per butterfly ({shape[0]}), "
@@ -180,12 +181,11 @@ def checked_actions(actions, shape: tuple[int, ...]) -> np.ndarray:
     if array.dtype.kind not in "iuf":
         raise EnvError(f"the action must hold real numbers in [-1, 1], shape {shape};"
                        f" got dtype {array.dtype}")
-    array = array.astype(float)
     if not np.isfinite(array).all():
         where = tuple(int(i) for i in np.argwhere(~np.isfinite(array))[0])
         raise EnvError(f"the action holds {array[where]} at {list(where)}: each of its"
                        f" {shape} commands must be a finite number in [-1, 1]")
-    return np.clip(array, -1.0, 1.0)
+    return array
 
 
 def checked_reset_options(options: dict, count: int, num_envs: int, ntarget: int, task: str,

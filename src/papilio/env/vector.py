@@ -17,7 +17,7 @@ from papilio.config import factory
 from papilio.config import schema as config
 from papilio.control import signals
 from papilio.env.rendering import Frames, add_course, quiet_mujoco
-from papilio.env.spec import (ACTIONS, DEFAULT_DURATION_S, ENVS,
+from papilio.env.spec import (ACTIONS, DEFAULT_DURATION_S, ENVS, INFO_KEYS,
                               OBSERVATION_BOUNDS, REASONS, STEP_LIMIT,
                               TIME_ROUNDING_S, EnvError, checked_actions,
                               checked_reset_options, run_config_for)
@@ -25,7 +25,6 @@ from papilio.flight import course, observation
 from papilio.flight.params import NUMERICAL, TIME
 from papilio.physics import engine_timer
 from papilio.tasks import registry as tasks
-from papilio.tasks.task import Snapshot
 
 
 class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
@@ -94,9 +93,6 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         self.moving = self.task.moving
         """Whether the course is one moving target's path (follow)."""
         self.interval_s = course_.interval_s if course_ is not None else 0.0
-        self.score = self.task.make_fitness(rc.flight, rc.cruise, rc.butterfly.total_mass_kg,
-                                            course_)
-        """The task's fitness, whose terms its rewards use."""
         cfg = drive.external(drive.plugin_config(
             butterfly, self.curve, rc.flight, None, fitness_name=rc.optimize.fitness,
             cruise=rc.cruise, course_=course_), rc.controller)
@@ -111,12 +107,26 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
         self.inputs = [signals.INPUTS[name] for name in self.task.inputs]
         self._set_spaces(num_envs)
+        self._set_columns()
         self._plugin = self.sim.bind("plugin_state")
+        self._warnings = self.sim.warning[:, :, 1]  # each simulation's warning counts
+        self._warned, self._warned_total = np.zeros(num_envs, dtype=int), 0
+        """The counts after the last step (_advance reads the new warnings off them)."""
         self._qpos, self._qvel = self.sim.bind("qpos"), self.sim.bind("qvel")
         self._time = self.sim.bind("time")
         self._rows = np.arange(num_envs)
         self._done = np.zeros(num_envs, dtype=bool)
+        self._any_done = False
         self._elapsed = np.zeros(num_envs, dtype=int)
+        every = np.ones(num_envs, dtype=bool)  # info's masks
+        self._masks = {f"_{key}": every for key in INFO_KEYS + tuple(
+            f"reward_{name}" for name in self.task.reward_names)
+            if key != "points_passed" or (self.ntarget and not self.moving)}
+        self._going_on = {"reason": np.array(REASONS)[np.zeros(num_envs, dtype=int)],
+                          "numerical_failure": np.zeros(num_envs, dtype=bool),
+                          "is_success": np.zeros(num_envs, dtype=bool)}
+        """info's end of every butterfly while none ended."""
+        self._time_limit = self.run_config.flight.duration_s - TIME_ROUNDING_S
         self._ends = np.zeros(max(drive.Status) + 1, dtype=bool)
         self._status_reason = np.zeros(max(drive.Status) + 1, dtype=int)
         for status, (reason, _) in drive.STATUS_REASONS.items():
@@ -124,8 +134,6 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
             self._status_reason[status] = REASONS.index(reason) if self._ends[status] else 0
         self._success = REASONS.index(self.task.success)
         self._reasons = np.array(REASONS)
-        self._progress = np.zeros(num_envs)
-        self._legs = np.zeros((num_envs, max(self.ntarget, 1)))
         self.render_mode, self._size = render_mode, (width, height)
         self._frames: Frames | None = None
         self._render_data: mujoco.MjData | None = None
@@ -146,15 +154,8 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
                            f" got {max_episode_steps!r}")
 
     def _set_spaces(self, num_envs: int) -> None:
-        """The action's ranges (low, nominal, high of each command) and the spaces."""
-        rc = self.run_config
-        low, high = rc.butterfly.feather_range_rad
-        ranges = [(low, 0.0, high)] * 2 + [(rc.controller.flap_offset_range_rad[0], 0.0,
-                                            rc.controller.flap_offset_range_rad[1])] * 2 + [
-            (rc.controller.flap_amplitude_range[0], 1.0, rc.controller.flap_amplitude_range[1])
-        ] * 2
-        self._low, self._nominal, self._high = (np.array(c) for c in zip(*ranges))
-        self._up, self._down = self._high - self._nominal, self._nominal - self._low
+        """The action and observation spaces (papilio.drive maps the actions onto the
+        commands' ranges)."""
         self.single_action_space = spaces.Box(-1.0, 1.0, (len(ACTIONS),), dtype=np.float32)
         bounds = np.array([[bound / item.scale for bound in OBSERVATION_BOUNDS.get(
             name, (-math.inf, math.inf))] for name, item in zip(self.task.inputs, self.inputs)])
@@ -165,6 +166,20 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
                                                                num_envs)
         self.observation_space = gymnasium.vector.utils.batch_space(
             self.single_observation_space, num_envs)
+
+    def _set_columns(self) -> None:
+        """Where the env reads and writes each simulation's plugin_state (columns of
+        the whole state): the drive's commands, its observation and bookkeeping."""
+        base = self._state.start
+        inputs = base + drive.OBSERVED.start + np.array(
+            [drive.INPUT_NAMES.index(name) for name in self.task.inputs])
+        self._columns = {
+            "commands": slice(base + drive.WEIGHTS, base + drive.WEIGHTS + len(ACTIONS)),
+            "inputs": inputs,
+            "reward": slice(base + drive.REWARD.start,
+                            base + drive.REWARD.start + 1 + len(self.task.reward_names)),
+            "status": base + drive.STATUS, "next": base + drive.NEXT_TARGET}
+        self._inverse_scale = np.array([1.0 / item.scale for item in self.inputs])
 
     # ------------------------------------------------------------------ state
 
@@ -182,19 +197,6 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         """(n, K, 3) each butterfly's course, m."""
         return self._plugin[:, self._course_columns()].reshape(-1, self.ntarget, 3)
 
-    def _snapshot(self, ids: np.ndarray | None = None) -> Snapshot:
-        """The butterflies ids (None: all) now, as the task reads them (copies)."""
-        rows = slice(None) if ids is None else ids
-        state = self._plugin[rows, self._state]
-        course_ = {}
-        if self.ntarget:
-            course_ = {"passed": state[:, drive.NEXT_TARGET].astype(int),
-                       "points_m": self._points()[rows].copy(), "legs_m": self._legs[rows].copy(),
-                       "reached_s": self._plugin[rows, self._reached_columns()].copy()}
-        return Snapshot(self.flights, np.array(self._qpos[rows]), np.array(self._qvel[rows]),
-                        com0_m=state[:, drive.COM0].copy(),
-                        score_sum=state[:, drive.SCORE].copy(), **course_)
-
     def _start(self, ids: np.ndarray, options: dict | None = None) -> None:
         """Reset simulations ids to the task's episode start, with options' course
         and start state (reset(options=...)) in place of its draws."""
@@ -207,53 +209,40 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         points = given.get("targets_m", start.points_m)
         velocity = given.get("velocity_m_s", start.velocity_m_s)
         self.sim.reset(ids=ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._warned[ids] = self._warnings[ids].sum(axis=1)  # cleared
+        self._warned_total = self._warned.sum()
         self._qpos[ids] = given.get("qpos", self.flights.initial_qpos())
         self._qvel[ids] = given["qvel"] if "qvel" in given else self.flights.start_qvel(
             len(ids), velocity)
         if points is not None:
             self._plugin[ids, self._course_columns()] = points.reshape(len(ids), -1)
-            self._legs[ids] = course.legs(points)
         self.sim.forward(ids=ids)
         self._done[ids] = False
+        self._any_done = bool(self._done.any())
         self._elapsed[ids] = 0
-        self._progress[ids] = self.task.progress(self._snapshot(ids))
 
-    def _course_progress(self) -> np.ndarray:
-        """(n,) each flight's progress as the task counts it (waypoints: k + (1 - d / l),
-        K once all K points are passed)."""
-        return self.task.progress(self._snapshot())
+    def _observe(self) -> np.ndarray:
+        """(n, k) float32 the task's inputs of the butterflies at the end of the latest
+        control period, each over its scale: the drive's (papilio.drive.OBSERVED), as
+        its network would see them."""
+        return (self._plugin[:, self._columns["inputs"]] * self._inverse_scale).astype(
+            np.float32)
 
-    def _observe(self, now: Snapshot | None = None) -> np.ndarray:
-        """(n, k) float64 the task's inputs of the butterflies now (a Snapshot of them;
-        None: taken here)."""
-        now = now or self._snapshot()
-        target = None
-        if self.moving:
-            target = course.target_at(now.points_m, self.interval_s, self._time[:, None])[:, 0]
-        elif self.ntarget:
-            target = now.points_m[self._rows, np.minimum(now.passed, self.ntarget - 1)]
-        seen = observation.observe(
-            # each env keeps its own time; the network's inputs do not read time_s
-            self.butterfly, now.qpos, time_s=math.nan, flights=self._rows,
-            altitude_m=now.com_m[:, 2] - now.com0_m[:, 2],
-            flap_state=self.curve.state(self._time), qvel=now.qvel,
-            velocity_xz=now.velocity_xz, com_m=now.com_m - now.com0_m, target_m=target)
-        return signals.input_signal(seen, self.inputs)
-
-    def _commands(self, action: np.ndarray) -> np.ndarray:
-        """The drive's commands of actions in [-1, 1] (n, 6): rad, rad, factor."""
-        return self._nominal + action * np.where(action >= 0, self._up, self._down)
-
-    def _info(self, reason: np.ndarray, terms: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """info of every butterfly: (n,) arrays, each with its all-true _key mask."""
-        info = {"reason": self._reasons[reason], "numerical_failure": reason == REASONS.index(
-            NUMERICAL), "is_success": reason == self._success}
+    def _info(self, reason: np.ndarray | None, terms: dict[str, np.ndarray]
+              ) -> dict[str, np.ndarray]:
+        """info of every butterfly (reason: REASONS' indices; None: no episode ended):
+        (n,) arrays, each with its all-true _key mask."""
+        if reason is None:  # arrays that the env never writes to
+            info = dict(self._going_on)
+        else:
+            info = {"reason": self._reasons[reason],
+                    "numerical_failure": reason == REASONS.index(NUMERICAL),
+                    "is_success": reason == self._success}
         if self.ntarget and not self.moving:
-            info["points_passed"] = self._plugin[:, self._state.start + drive.NEXT_TARGET
-                                                 ].astype(int)
-        info.update({f"reward_{name}": value for name, value in terms.items()})
-        every = np.ones(self.num_envs, dtype=bool)
-        info.update({f"_{key}": every for key in list(info)})
+            info["points_passed"] = self._plugin[:, self._columns["next"]].astype(int)
+        for name, value in terms.items():
+            info[f"reward_{name}"] = value
+        info.update(self._masks)
         return info
 
     def _open(self) -> None:
@@ -268,11 +257,8 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         super().reset(seed=seed)
         with quiet_mujoco():
             self._start(np.arange(self.num_envs), options)
-        zero = np.zeros(self.num_envs)
-        terms = {name: zero.copy() for name in self.task.reward_terms(
-            self.score, zero, zero, self._snapshot())}
-        return (self._observe().astype(np.float32),
-                self._info(np.zeros(self.num_envs, dtype=int), terms))
+        terms = {name: np.zeros(self.num_envs) for name in self.task.reward_names}
+        return self._observe(), self._info(np.zeros(self.num_envs, dtype=int), terms)
 
     @engine_timer.untimed
     def step(self, actions):
@@ -281,64 +267,82 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         return self._step(checked_actions(actions, (self.num_envs, len(ACTIONS))))
 
     def _step(self, actions: np.ndarray):
-        """step() of checked actions (num_envs, 6) in [-1, 1]."""
-        restarting = self._done.copy()
+        """step() of checked actions (num_envs, 6)."""
+        restarting = self._done.copy() if self._any_done else None
         failed = self._advance(actions, restarting)
-        self._elapsed += ~restarting
-        finite = (np.isfinite(self._qpos).all(axis=1) & np.isfinite(self._qvel).all(axis=1)
-                  & ~failed)
-        now = self._snapshot()
-        progress = self.task.progress(now)
-        terms = self.task.reward_terms(self.score, self._progress, progress, now)
-        reward = self.task.combine(terms)
-        self._progress = progress
-        counted = finite & ~restarting  # a failed step and a restart earn nothing
-        reward = np.where(counted, reward, 0.0)
-        terms = {name: np.where(counted, value, 0.0) for name, value in terms.items()}
-        terminated, truncated, reason = self._ending(finite, restarting)
+        self._elapsed += 1 if restarting is None else ~restarting
+        observation = self._observe()
+        bad = failed
+        if not np.isfinite(observation).all():  # a state no longer finite
+            bad = ~np.isfinite(observation).all(axis=1) | (False if bad is None else bad)
+        # the drive's reward of the period (papilio.tasks.task's, csrc/drive/reward.c)
+        rewards = self._plugin[:, self._columns["reward"]].T.copy()  # reward, its terms
+        reward, terms = rewards[0], dict(zip(self.task.reward_names, rewards[1:]))
+        if restarting is not None or bad is not None:  # they earn nothing this step
+            counted = ~restarting if bad is None else ~bad if restarting is None else (
+                ~bad & ~restarting)
+            reward = np.where(counted, reward, 0.0)
+            terms = {name: np.where(counted, value, 0.0) for name, value in terms.items()}
+            if bad is not None:
+                observation[bad] = 0.0
+        terminated, truncated, reason = self._ending(bad, restarting)
         self._done = terminated | truncated
-        observation = np.where(finite[:, None], self._observe(now), 0.0).astype(np.float32)
+        self._any_done = reason is not None
         return observation, reward, terminated, truncated, self._info(reason, terms)
 
-    def _advance(self, actions: np.ndarray, restarting: np.ndarray) -> np.ndarray:
-        """Restart the ended butterflies (restarting) and step the others one control
-        period with actions; (n,) whether each failed (a MuJoCo error or warning)."""
-        restart = np.flatnonzero(restarting)
-        failed = np.zeros(self.num_envs, dtype=bool)
-        warnings = self.sim.warning[:, :, 1]
+    def _advance(self, actions: np.ndarray, restarting: np.ndarray | None) -> np.ndarray | None:
+        """Restart the ended butterflies (restarting; None: none) and step the others
+        one control period with actions; (n,) whether each failed (a MuJoCo error or
+        warning), None where none did."""
+        failed = None
         with quiet_mujoco():
-            if len(restart):
-                self._start(restart)
-            start = self._state.start + drive.WEIGHTS
-            self._plugin[:, start:start + len(ACTIONS)] = self._commands(actions)
-            stepping = np.flatnonzero(~restarting) if len(restart) else None
-            seen = warnings.sum(axis=1)
+            stepping = None
+            if restarting is not None:
+                self._start(np.flatnonzero(restarting))
+                stepping = np.flatnonzero(~restarting)
+            self._plugin[:, self._columns["commands"]] = actions  # the drive maps them
             try:  # the restarted ones only reset (gymnasium's next-step autoreset)
                 if stepping is None or len(stepping):
                     self.sim.rollout(self.control_steps, record=(), ids=stepping)
             except mjbatch.SimulationError as error:  # they kept their state: a numerical end
+                failed = np.zeros(self.num_envs, dtype=bool)
                 failed[np.asarray(error.ids, dtype=int)] = True
-        return failed | (warnings.sum(axis=1) > seen)  # a warned one stopped stepping there
+        total = self._warnings.sum()
+        if total == self._warned_total and failed is None:
+            return None
+        # a warned one stopped stepping there (a restart clears its counts)
+        counts = self._warnings.sum(axis=1)
+        warned = counts > self._warned
+        self._warned, self._warned_total = counts, total
+        if failed is None:
+            return warned if warned.any() else None
+        return failed | warned
 
-    def _ending(self, finite: np.ndarray, restarting: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _ending(self, bad: np.ndarray | None, restarting: np.ndarray | None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """(terminated, truncated, reason) of each butterfly after a step: the task's
-        ends, a state no longer finite, the flight time, max_episode_steps;
-        reason indexes REASONS. A restarted one goes on."""
-        status = self._plugin[:, self._state.start + drive.STATUS].astype(int)
-        terminated = (self._ends[status] | ~finite) & ~restarting
-        timed_out = self._time >= self.run_config.flight.duration_s - TIME_ROUNDING_S
-        truncated = timed_out & ~terminated & ~restarting
+        ends, a failed step or a state no longer finite (bad; None: none), the flight
+        time, max_episode_steps; reason indexes REASONS (None: no episode ended). A
+        restarted one goes on."""
+        status = self._plugin[:, self._columns["status"]].astype(np.intp)
+        terminated = self._ends[status]
+        if bad is not None:
+            terminated |= bad
+        timed_out = self._time >= self._time_limit
+        truncated = timed_out if self.max_episode_steps is None else (
+            timed_out | (self._elapsed >= self.max_episode_steps))
+        if restarting is not None:
+            terminated &= ~restarting
+            truncated &= ~restarting
+        if not (terminated.any() or truncated.any()):
+            return terminated, truncated, None
+        truncated &= ~terminated
         reason = np.zeros(self.num_envs, dtype=int)
-        if terminated.any():
-            reason[terminated] = np.where(finite, self._status_reason[status],
-                                          REASONS.index(NUMERICAL))[terminated]
-        reason[truncated] = REASONS.index(TIME)
-        if self.max_episode_steps is not None:
-            limited = (self._elapsed >= self.max_episode_steps) & ~terminated & ~truncated
-            limited &= ~restarting
-            truncated |= limited
-            reason[limited] = REASONS.index(STEP_LIMIT)
+        numerical = np.zeros(self.num_envs, dtype=bool) if bad is None else bad
+        reason[terminated] = np.where(numerical, REASONS.index(NUMERICAL),
+                                      self._status_reason[status])[terminated]
+        reason[truncated] = np.where(timed_out, REASONS.index(TIME),
+                                     REASONS.index(STEP_LIMIT))[truncated]
         return terminated, truncated, reason
 
     def render(self) -> tuple[np.ndarray, ...] | None:
@@ -392,14 +396,13 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         if self._frames is not None:
             self._frames.close()
         self._frames = self._render_data = None
-        self.sim = self._plugin = self._qpos = self._qvel = self._time = None
+        self.sim = self._plugin = self._qpos = self._qvel = self._time = self._warnings = None
 
     def __getstate__(self) -> dict:
         """The arguments that rebuild the env, and its simulations' state."""
         state = None if self.closed else {
             "rows": self.sim.state.copy(), "warning": self.sim.warning.copy(),
-            "done": self._done.copy(), "elapsed": self._elapsed.copy(),
-            "progress": self._progress.copy(), "legs": self._legs.copy()}
+            "done": self._done.copy(), "elapsed": self._elapsed.copy()}
         return {"arguments": self._arguments, "state": state, "np_random": self._np_random,
                 "np_random_seed": self._np_random_seed, "spec": getattr(self, "spec", None)}
 
@@ -415,4 +418,4 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         self.sim.state[:] = state["rows"]
         self.sim.warning[:] = state["warning"]
         self._done[:], self._elapsed[:] = state["done"], state["elapsed"]
-        self._progress[:], self._legs[:] = state["progress"], state["legs"]
+        self._any_done = bool(self._done.any())

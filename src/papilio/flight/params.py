@@ -45,7 +45,7 @@ class FlightParams:
     """Its config section."""
 
     duration_s: float = param(10.0, unit="s", bounds=f"(0, {MAX_TIME_S}]", source="Ooe et al.",
-                              doc="Flight time.")
+                              plugin="duration", doc="Flight time.")
     dt_s: float = param(1e-4 / 1.2, unit="s", bounds=f"[{MIN_DT_S}, {MAX_DT_S}]",
                         source="Ooe et al. (120 000 steps per 10 s)",
                         doc="Physics time step.")

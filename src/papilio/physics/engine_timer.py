@@ -20,11 +20,10 @@ but adds no time for them.
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import functools
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import TypeVar
 
 import mujoco
@@ -61,8 +60,37 @@ def installed() -> bool:
     return slot.value is not None
 
 
-@contextlib.contextmanager
-def off() -> Iterator[None]:
+class _Off:
+    """off()'s block (a class, not a generator: papilio.env enters one every step)."""
+
+    __slots__ = ("slot",)
+
+    def __enter__(self) -> None:
+        global _depth, _saved
+        self.slot = slot = _callback_slot()
+        if slot is None:
+            return
+        with _lock:
+            if _depth == 0:
+                _saved = None
+                if slot.value is not None and mujoco.get_mjcb_time() is None:
+                    _saved, slot.value = slot.value, None
+            _depth += 1
+
+    def __exit__(self, *exception) -> None:
+        global _depth, _saved
+        slot = self.slot
+        if slot is None:
+            return
+        with _lock:
+            _depth -= 1
+            if _depth == 0 and _saved is not None:
+                if slot.value is None:  # unless someone set a timer meanwhile
+                    slot.value = _saved
+                _saved = None
+
+
+def off() -> _Off:
     """Step without the mujoco package's default timer inside the block.
 
     Nests, and is safe to enter from several threads: the timer comes back
@@ -70,26 +98,7 @@ def off() -> Iterator[None]:
     left in place, and so is everything where libmujoco's ``mjcb_time``
     cannot be reached.
     """
-    global _depth, _saved
-    slot = _callback_slot()
-    if slot is None:
-        yield
-        return
-    with _lock:
-        if _depth == 0:
-            _saved = None
-            if mujoco.get_mjcb_time() is None and slot.value is not None:
-                _saved, slot.value = slot.value, None
-        _depth += 1
-    try:
-        yield
-    finally:
-        with _lock:
-            _depth -= 1
-            if _depth == 0 and _saved is not None:
-                if slot.value is None:  # unless someone set a timer meanwhile
-                    slot.value = _saved
-                _saved = None
+    return _Off()
 
 
 def untimed(function: Callable[..., T]) -> Callable[..., T]:

@@ -129,7 +129,7 @@ class CruiseParams:
     """Its config section."""
 
     target_speed_m_s: float = param(
-        1.5, unit="m/s", bounds="(0, 100)",
+        1.5, unit="m/s", bounds="(0, 100)", plugin="target_speed",
         source="Assumption: inside the 1-3 m/s of butterflies' cruise (Dudley 1990: above 1 m/s"
                " in an insectary)",
         doc="Forward speed to fly at.")
@@ -138,6 +138,7 @@ class CruiseParams:
         source="the level band of Ooe et al.'s eq. 5",
         doc="|altitude - start| up to which a step counts as level.")
     speed_tolerance_m_s: float = param(0.5, unit="m/s", bounds="(0, 1e3]", source="Assumption",
+                                       plugin="speed_tolerance",
                                        doc="Speed error at which the speed factor is 1/2.")
     power_scale_w_kg: float = param(
         20.0, unit="W/kg", bounds="(0, 1e6]",

@@ -11,7 +11,6 @@ progress it kept from the step before.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
@@ -23,7 +22,6 @@ from papilio.physics import wind
 from papilio.tasks import fitness
 
 if TYPE_CHECKING:
-    from papilio.flight.flights import Flights
     from papilio.tasks.registry import TaskParams
 
 BODY_INPUTS = ("pitch", "roll", "altitude", "forward_velocity", "vertical_velocity",
@@ -49,38 +47,26 @@ class Start:
 
 @dataclasses.dataclass(frozen=True)
 class Snapshot:
-    """n flights at one instant, as a task reads them: (n,) arrays unless said,
-    copies the task may keep. The course's fields are None without a course."""
+    """n flights at the end of a control period, as a task's reward reads them:
+    (n,) arrays unless said (the env reads them from papilio.drive's state: its
+    OBSERVED and COM slots, the score, the course's next point and pass times).
+    The course's fields are None without a course."""
 
-    flights: Flights
-    """Their Flights (for the centre of mass and its velocity)."""
-    qpos: np.ndarray
-    """(n, nq)."""
-    qvel: np.ndarray
-    """(n, nv)."""
-    com0_m: np.ndarray
-    """(n, 3) each one's centre of mass at its start, world frame, m."""
+    com_m: np.ndarray
+    """(n, 3) each one's centre of mass, relative to its start's (world frame), m."""
+    forward_m_s: np.ndarray
+    """Their centres of mass's forward (x) velocity, m/s."""
     score_sum: np.ndarray
     """The fitness's per-step terms summed so far (cruise: the time counted level, s)."""
     passed: np.ndarray | None = None
-    """Points of the course passed (the index of the next one), integers."""
-    points_m: np.ndarray | None = None
-    """(n, K, 3) each one's course, relative to its start's centre of mass, m."""
+    """Points of the course passed (the index of the next one)."""
+    distance_m: np.ndarray | None = None
+    """The distance from the centre of mass to the next point (the last, once all are
+    passed), m."""
     legs_m: np.ndarray | None = None
-    """(n, K) the length of each leg of those courses, m."""
-    reached_s: np.ndarray | None = None
-    """(n, K) when each point was passed, s (NaN: not yet)."""
-
-    @functools.cached_property
-    def com_m(self) -> np.ndarray:
-        """(n, 3) their centres of mass, world frame, m (computed once, for all who ask)."""
-        return self.flights.com(self.qpos)
-
-    @functools.cached_property
-    def velocity_xz(self) -> tuple[np.ndarray, np.ndarray]:
-        """Their centres of mass's forward (x) and vertical (z) velocity, (n,) each, m/s
-        (computed once)."""
-        return self.flights.com_velocity_xz(self.qpos, self.qvel)
+    """(n, K) the length of each leg of their courses, m."""
+    last_reached_s: np.ndarray | None = None
+    """When the course's last point was passed, s (NaN: not yet)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,6 +93,8 @@ class Task:
     success: ClassVar[str] = TIME
     """The end of a successful episode (papilio.flight.params' reasons): the
     flight time reached without leaving the band."""
+    reward_names: ClassVar[tuple[str, ...]] = ("progress",)
+    """reward_terms()'s names, in order (the drive's REWARD slot holds them so)."""
 
     def make_fitness(self, flight: FlightParams, cruise: fitness.CruiseParams, mass_kg: float,
                      course: course_.Course | None = None
@@ -180,14 +168,14 @@ class CruiseTask(Task):
     fitness: str = "cruise"
     inputs: tuple[str, ...] = signals.DEFAULT_INPUTS
     outputs: tuple[str, ...] = signals.SHARED_OUTPUTS
+    reward_names: ClassVar[tuple[str, ...]] = ("level", "speed_factor")
 
     def reward_terms(self, score: fitness.Cruise, before: np.ndarray, after: np.ndarray,
                      now: Snapshot) -> dict[str, np.ndarray]:
         """level, (level time of the step, s) / T_run; speed_factor,
         score.speed_factor(forward speed at its end, m/s)."""
-        forward, _ = now.velocity_xz
         return {"level": (after - before) / score.duration_s,
-                "speed_factor": score.speed_factor(forward)}
+                "speed_factor": score.speed_factor(now.forward_m_s)}
 
     def combine(self, terms: dict[str, np.ndarray]) -> np.ndarray:
         """(n,) level x speed_factor."""
@@ -230,6 +218,7 @@ class WaypointsTask(Task):
     """Leaving the altitude band, a numerical failure, or passing the last point."""
     success: ClassVar[str] = COMPLETE
     """The last point passed."""
+    reward_names: ClassVar[tuple[str, ...]] = ("progress", "finishing_bonus")
 
     def episode_start(self, rng: np.random.Generator, count: int, points: int = 0,
                       fixed_m: np.ndarray | None = None, flight: FlightParams | None = None,
@@ -255,18 +244,16 @@ class WaypointsTask(Task):
     def progress(self, now: Snapshot) -> np.ndarray:
         """(n,) k + (1 - d / l) (papilio.tasks.fitness.course_progress), d the
         present distance to the next point, m."""
-        com = now.com_m - now.com0_m
-        rows, count = np.arange(len(com)), now.points_m.shape[1]
-        index = np.minimum(now.passed, count - 1)
-        distance = np.linalg.norm(com - now.points_m[rows, index], axis=1)
-        return fitness.course_progress(now.passed, distance, now.legs_m[rows, index], count)
+        count = now.legs_m.shape[1]
+        leg = now.legs_m[np.arange(len(now.passed)), np.minimum(now.passed, count - 1)]
+        return fitness.course_progress(now.passed, now.distance_m, leg, count)
 
     def reward_terms(self, score: fitness.Waypoints, before: np.ndarray, after: np.ndarray,
                      now: Snapshot) -> dict[str, np.ndarray]:
         """progress, after - before; finishing_bonus, papilio.tasks.fitness's once
         the last point is passed (0 before); the reward is their sum."""
         return {"progress": after - before, "finishing_bonus": fitness.finishing_bonus(
-            now.passed, now.reached_s[:, -1], now.points_m.shape[1], score.duration_s)}
+            now.passed, now.last_reached_s, now.legs_m.shape[1], score.duration_s)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -286,6 +273,7 @@ class FollowTask(Task):
     outputs: tuple[str, ...] = PER_SIDE_OUTPUTS
     course: ClassVar[bool] = True
     moving: ClassVar[bool] = True
+    reward_names: ClassVar[tuple[str, ...]] = ("closeness",)
 
     def episode_start(self, rng: np.random.Generator, count: int, points: int = 0,
                       fixed_m: np.ndarray | None = None, flight: FlightParams | None = None,

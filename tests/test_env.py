@@ -229,3 +229,36 @@ def test_the_env_takes_rewards_and_ends_from_the_drive_and_the_task():
     np.testing.assert_allclose(info["reward_speed_factor"], factor, rtol=1e-12)
     np.testing.assert_allclose(info["reward_level"], 1e-3 / 0.02, rtol=1e-9)  # level, 1 ms
     np.testing.assert_allclose(reward, factor * 1e-3 / 0.02, rtol=1e-9)
+
+
+@pytest.mark.parametrize("task", ["cruise", "waypoints", "follow"])
+def test_the_single_env_steps_as_the_vector_env_of_one(task):
+    """ButterflyEnv keeps its one butterfly's bookkeeping in Python scalars: the same
+    observations, rewards, ends and info as the vector env's, through the flight time,
+    max_episode_steps, leaving the band and a body too fast."""
+    arguments = dict(duration_s=0.03, max_episode_steps=25 if task == "follow" else None,
+                     targets_m=COURSE if task == "waypoints" else None)
+    single = env.ButterflyEnv(task, **arguments)
+    vector = env.ButterflyVectorEnv(1, task, nthread=1, **arguments)
+    rng = np.random.default_rng(1)
+    starts = [None, {"velocity_m_s": [0.5, 0.0, -60.0]}, {"velocity_m_s": [150.0, 0.0, 0.0]}]
+    reasons = set()
+    for seed, options in enumerate(starts):
+        observed, info = single.reset(seed=seed, options=options)
+        expected, expected_info = vector.reset(seed=seed, options=options)
+        np.testing.assert_array_equal(observed, expected[0])
+        ended = False
+        while not ended:
+            action = rng.uniform(-1, 1, 6).astype(np.float32) if options is None else np.zeros(
+                6, dtype=np.float32)  # the fast starts: leaving the band, too fast
+            got = single.step(action)
+            want = vector.step(action[None])
+            np.testing.assert_array_equal(got[0], want[0][0])
+            assert got[1] == want[1][0] and type(got[1]) is float
+            assert (got[2], got[3]) == (bool(want[2][0]), bool(want[3][0]))
+            assert got[4] == {key: value[0].item() for key, value in want[4].items()
+                              if not key.startswith("_")}
+            ended = got[2] or got[3]
+        reasons.add(got[4]["reason"])
+    assert reasons == {"time" if task != "follow" else "max_episode_steps", "altitude",
+                       "numerical_failure"}, reasons

@@ -10,8 +10,9 @@ import mujoco
 import numpy as np
 
 from papilio.env.rendering import VIEWER_FPS, has_display
-from papilio.env.spec import ACTIONS, EnvError, checked_actions
+from papilio.env.spec import ACTIONS, REASONS, STEP_LIMIT, EnvError, checked_actions
 from papilio.env.vector import ButterflyVectorEnv
+from papilio.flight.params import NUMERICAL, TIME
 from papilio.physics import engine_timer
 
 
@@ -72,13 +73,42 @@ class ButterflyEnv(gymnasium.Env):
         if self._ended:
             raise EnvError("the episode has ended (terminated or truncated): call reset()"
                            " to start the next one")
-        observation, reward, terminated, truncated, info = self.vector._step(
-            checked_actions(action, (len(ACTIONS),))[None])
-        terminated, truncated = bool(terminated[0]), bool(truncated[0])
-        self._ended = terminated or truncated
+        result = self._step_one(checked_actions(action, (len(ACTIONS),)))
+        self._ended = result[2] or result[3]
         if self.render_mode == "human":
             self.render()
-        return observation[0], float(reward[0]), terminated, truncated, _scalars(info)
+        return result
+
+    def _step_one(self, action: np.ndarray) -> tuple:
+        """The vector env's _step of this one butterfly, its bookkeeping in Python
+        scalars (a handful of numpy calls beside the physics): the same observation,
+        reward, ends and info (tests/test_env.py holds the two together)."""
+        vector = self.vector
+        failed = vector._advance(action[None], None)
+        vector._elapsed[0] += 1
+        row, column = vector._plugin[0], vector._columns
+        observation = (row[column["inputs"]] * vector._inverse_scale).astype(np.float32)
+        bad = failed is not None or not np.isfinite(observation).all()
+        reward, *terms = row[column["reward"]].tolist()  # the drive's (reward.c)
+        status = int(row[column["status"]])
+        timed_out = bool(vector._time[0] >= vector._time_limit)
+        terminated = bool(vector._ends[status]) or bad
+        truncated = not terminated and (timed_out or (
+            vector.max_episode_steps is not None
+            and vector._elapsed[0] >= vector.max_episode_steps))
+        if bad:  # a failed step earns nothing; a state no longer finite observes zeros
+            observation[:] = 0.0
+            reward, terms = 0.0, [0.0] * len(terms)
+        reason = (NUMERICAL if bad else REASONS[vector._status_reason[status]]) if terminated \
+            else (TIME if timed_out else STEP_LIMIT) if truncated else ""
+        vector._done[0] = vector._any_done = terminated or truncated
+        info = {"reason": reason, "numerical_failure": reason == NUMERICAL,
+                "is_success": reason == REASONS[vector._success]}
+        if vector.ntarget and not vector.moving:
+            info["points_passed"] = int(row[column["next"]])
+        for name, value in zip(vector.task.reward_names, terms):
+            info[f"reward_{name}"] = value
+        return observation, reward, terminated, truncated, info
 
     def render(self):
         """rgb_array: the frame (height, width, 3) uint8; human: the viewer shows the

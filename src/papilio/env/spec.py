@@ -12,20 +12,26 @@ simulation of one mujoco.batch.Batch on the machine's threads
 
 The physics is the compiled path's: papilio.aero for the air and
 papilio.drive in its ``external`` mode for the wings, so each env step (one
-control period, ``dt`` = 1 ms of flight) writes the action's six commands into
-the drive's state and runs a Batch.rollout of that period; the drive ramps the
-flapping modulation (within the config's flight.stroke_*_rate limits, if set),
-feeds the servos forward, walks the course and ends a flight as the tasks do.
+control period, ``dt`` = 1 ms of flight) writes the action into the drive's
+state and runs a Batch.rollout of that period; the drive maps the action onto
+the commands, ramps the flapping modulation (within the config's
+flight.stroke_*_rate limits, if set), feeds the servos forward, walks the course
+and ends a flight as the tasks do, and at the period's end writes the
+observation and the period's reward into its state (its OBSERVED and REWARD
+slots, csrc/drive/reward.c), where the env reads them: an env step is a few
+numpy calls beside the physics. The Python twins of both (papilio.flight.observation,
+papilio.tasks.task's rewards) hold the drive's to 1e-12 (tests/test_env_twin.py).
 
 **Action** ``Box(-1, 1, (6,), float32)``, dimensionless: feathering of the
 left and right wing, flapping offset left and right, amplitude factor left and
 right, each mapped linearly from [-1, 0] and [0, 1] onto [low, nominal] and
 [nominal, high] of its range (papilio.control.controllers.ControllerParams:
 feathering the joint's range around 0 rad, offset +/- 20 deg around 0 rad,
-amplitude 0.6 to 1.6 around 1), so 0 flies the flapping curve unmodulated
-with feathering 0. A finite action outside [-1, 1] is clipped to it (as MuJoCo
-clamps a control to its range); an action of another shape, or one holding NaN
-or inf, raises EnvError naming the shape expected. Nothing is reshaped.
+amplitude 0.6 to 1.6 around 1; papilio.drive's external mode maps them), so 0
+flies the flapping curve unmodulated with feathering 0. A finite action outside
+[-1, 1] is clipped to it (as MuJoCo clamps a control to its range); an action of
+another shape, or one holding NaN or inf, raises EnvError naming the shape
+expected. Nothing is reshaped.
 
 **Observation** ``Box(low, high, (k,), float32)``: the task's mlp inputs in the
 order of papilio.tasks.registry.TASKS[task].inputs, each divided by its scale
@@ -36,10 +42,11 @@ down), and for waypoints the next point's direction in the body frame (a unit
 vector) and its distance / 1 m (for follow, the moving target's, where it is).
 Bounds where they are known (OBSERVATION_BOUNDS: pitch within [-1, 1], roll
 [-2, 2], the flapping state and the direction's components [-1, 1], the
-distance [0, inf)); inf elsewhere. A butterfly whose state is no longer finite
-observes zeros.
+distance [0, inf)); inf elsewhere. The flapping state is the curve's at the
+step's time (step x dt), as the drive's network sees it. A butterfly whose state
+is no longer finite observes zeros.
 
-**Reward**, per step, the task's (papilio.tasks.task): cruise, the step's time
+**Reward**, per step, the task's (papilio.tasks.task; the drive computes it): cruise, the step's time
 within the altitude tolerance over the flight time, times the cruise fitness's
 speed factor at the step's forward speed (a flight's rewards sum to about level
 fraction x speed factor); waypoints, the gain in progress k + (1 - d / l) (k

@@ -18,9 +18,11 @@ the reward). In one process, alternating so that all see the same machine:
     .venv/bin/python benchmarks/env_speed.py [--envs 256] [--steps 300] [--single-steps 5000]
                                              [--repeat 3] [--json out.json] [--baseline FILE]
 
---baseline times the env.py of another commit beside this one, in the same
-process and over the same installed package (its tasks and compiled plugins):
-``git show COMMIT:src/papilio/env.py > /tmp/env_before.py``.
+--baseline times the vector env of another commit beside this one (the vector env
+alone), in the same
+process and over the same installed package (its tasks and compiled plugins, so only
+a change to the Python of papilio.env compares so):
+``git show COMMIT:src/papilio/env/vector.py > /tmp/vector_before.py``.
 """
 
 import argparse
@@ -117,14 +119,10 @@ def reference_env() -> tuple[gymnasium.Env | None, str]:
 
 
 def baseline_module(path: str):
-    """The env module of another commit, loaded from path, its single env
-    registered as baseline/Waypoints-v0."""
+    """The vector env module of another commit, loaded from path."""
     spec = importlib.util.spec_from_file_location("papilio_env_baseline", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    if "baseline/Waypoints-v0" not in gymnasium.registry:
-        gymnasium.register("baseline/Waypoints-v0", entry_point=module.ButterflyEnv,
-                           kwargs={"task": "waypoints"})
     return module
 
 
@@ -136,7 +134,8 @@ def main() -> None:
                         help="single env steps per timing")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--json")
-    parser.add_argument("--baseline", help="an env.py of another commit to time beside this one")
+    parser.add_argument("--baseline",
+                        help="a papilio/env/vector.py of another commit to time beside this one")
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     singles = {"papilio/Waypoints-v0": gymnasium.make("papilio/Waypoints-v0")}
@@ -147,7 +146,6 @@ def main() -> None:
                "paper": env.ButterflyVectorEnv(args.envs, "waypoints", use_fast=False)}
     if args.baseline:
         baseline = baseline_module(args.baseline)
-        singles["baseline/Waypoints-v0"] = gymnasium.make("baseline/Waypoints-v0")
         vectors["baseline fast"] = baseline.ButterflyVectorEnv(args.envs, "waypoints",
                                                                use_fast=True)
     single_best = {name: 0.0 for name in singles}

@@ -21,7 +21,7 @@ from papilio.env.spec import (ACTIONS, DEFAULT_DURATION_S, ENVS, INFO_KEYS,
                               OBSERVATION_BOUNDS, REASONS, STEP_LIMIT,
                               TIME_ROUNDING_S, EnvError, checked_actions,
                               checked_reset_options, run_config_for)
-from papilio.flight import course, observation
+from papilio.flight import course
 from papilio.flight.params import NUMERICAL, TIME
 from papilio.physics import engine_timer
 from papilio.tasks import registry as tasks

@@ -3,6 +3,7 @@ path against the Python path, the env, the mocap target of a written model, the 
 export's target node, and bad input."""
 
 import dataclasses
+import json
 import math
 import os
 import subprocess
@@ -22,7 +23,7 @@ from papilio.flight.params import ALTITUDE, COMPLETE, NUMERICAL, TIME
 from papilio.flight.record import DISCARD
 from papilio.runs import replay
 from papilio.tasks import fitness, registry as tasks
-from test_visuals import validate
+from test_visuals import _viewer_report, validate
 
 
 def _follow(duration_s=1.0, **task):
@@ -273,6 +274,18 @@ def test_the_glb_of_a_follow_flight_animates_its_target_and_passes_the_validator
     # y-up: glTF (x, y, z) is MuJoCo's (x, z, -y)
     np.testing.assert_allclose(samples, expected[:, [0, 2, 1]] * [1, 1, -1], atol=1e-6)
     assert samples[-1, 0] - samples[0, 0] == pytest.approx(1.5 * times[-1], rel=1e-3)
+
+
+def test_the_viewer_draws_a_follow_flights_moving_target(follow_run, tmp_path):
+    """papilio view: a sphere of the target's radius on flight.glb's animated node
+    target, in headless Chromium."""
+    from papilio.outputs import viewer
+    runs = json.loads(viewer.site([follow_run])["/api/runs"])
+    assert runs[0]["moving_target"] == "target" and "targets" not in runs[0]
+    assert runs[0]["target_radius_m"] == replay.load(follow_run).target_radius_m
+    report = _viewer_report([follow_run], tmp_path / "shot.png")
+    assert report["errors"] == [] and report["viewerErrors"] == []
+    assert report["movingTargets"] == 1 and report["targets"] == 0
 
 
 def test_the_glb_of_a_course_holds_its_points(tmp_path):

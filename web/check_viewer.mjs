@@ -45,6 +45,7 @@ try {
   const local = [url, `blob:${new URL(url).origin}/`];
   const foreign = requests.filter((r) => !local.some((start) => r.startsWith(start)));
   const targets = await page.evaluate(() => window.papilioViewer.targets);
+  const movingTargets = await page.evaluate(() => window.papilioViewer.movingTargets);
   // each flight followed in turn, paused at the same time: the colours the scene shows
   // of it (the pattern's yellow, black, blue and red) and of the ground grid (green)
   await page.click("#play");  // pause
@@ -86,7 +87,7 @@ try {
     }));
   }
   console.log(JSON.stringify({ errors, first, second, paused, stillPaused, duration, plots,
-                               canvas, foreign, targets, flights, viewerErrors: await page.evaluate(
+                               canvas, foreign, targets, movingTargets, flights, viewerErrors: await page.evaluate(
                                  () => window.papilioViewer.errors) }));
 } finally {
   await browser.close();

@@ -107,6 +107,25 @@ function addTargets(runs) {
   state.targets = targets.length;
 }
 
+// Each moving target (a follow flight's): an orange sphere of its radius on flight.glb's
+// animated empty node of that name, so the animation carries it.
+state.movingTargets = 0;
+function addMovingTargets(runs, root) {
+  for (const run of runs) {
+    if (!run.moving_target) continue;
+    const node = root.getObjectByName(run.moving_target);
+    if (!node) {
+      state.errors.push(`flight.glb has no node ${run.moving_target}`);
+      continue;
+    }
+    node.add(new THREE.Mesh(
+      new THREE.SphereGeometry(run.target_radius_m, 24, 16),
+      new THREE.MeshStandardMaterial({ color: 0xf28c1a, transparent: true, opacity: 0.35,
+                                       depthWrite: false })));
+    state.movingTargets++;
+  }
+}
+
 function colourTargets(time) {
   for (const target of targets) {
     const passed = target.reached_s !== null && target.reached_s <= time;
@@ -151,6 +170,7 @@ async function start() {
   addTargets(runs);
   const gltf = await new GLTFLoader().loadAsync("flight.glb");
   scene.add(gltf.scene);
+  addMovingTargets(runs, gltf.scene);
   mixer = new THREE.AnimationMixer(gltf.scene);
   const clip = gltf.animations[0];
   action = mixer.clipAction(clip);

@@ -107,7 +107,11 @@ def site(run_dirs: list[pathlib.Path], spacing_m: float = 0.3) -> dict[str, byte
                 plots.append(url.lstrip("/"))
         entry = {"name": pathlib.Path(run_dir).resolve().name, "summary": summary,
                  "plots": plots, "track": _track(flight, flight.offset(index, spacing_m))}
-        # the course: points (y-up, m), radius, pass times (a moving target's path: not drawn)
+        # the course: points (y-up, m), radius, pass times; a moving target: its radius
+        # (the page draws it on flight.glb's animated node target, or target_<index>)
+        if flight.targets_m is not None and flight.target_interval_s:
+            entry["moving_target"] = f"target_{index}" if len(flights) > 1 else "target"
+            entry["target_radius_m"] = flight.target_radius_m
         if flight.targets_m is not None and not flight.target_interval_s:
             points = flight.targets_m + flight.offset(index, spacing_m)
             entry["targets"] = np.round(gltf.y_up(points), 5).tolist()

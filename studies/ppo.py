@@ -22,6 +22,9 @@ recipe, the figures, the zero action's), curve.png, model.zip and vecnormalize.p
 
     .venv/bin/python studies/ppo.py --task cruise --steps 300000 --out runs/ppo/cruise
 
+--evaluate flies a saved policy and the zero action again on other seeds
+(--eval-seeds), into evaluation.json, training nothing.
+
 It needs the rl extra (pip install ".[rl]"); the helpers above train() need only gymnasium.
 """
 
@@ -123,6 +126,9 @@ def arguments(argv=None) -> argparse.Namespace:
     parser.add_argument("--eval-seeds", type=int, nargs="+", default=list(EVAL_SEEDS))
     parser.add_argument("--out", type=pathlib.Path, default=None,
                         help="output folder (default runs/ppo/<task>)")
+    parser.add_argument("--evaluate", action="store_true",
+                        help="train nothing: fly --out's saved policy and the zero action on"
+                             " --eval-seeds, into --out/evaluation.json")
     args = parser.parse_args(argv)
     for name in ("steps", "envs", "n_steps", "eval_every"):
         if getattr(args, name) < 1:
@@ -136,6 +142,14 @@ def arguments(argv=None) -> argparse.Namespace:
         parser.error(f"--control-ms: {error}")
     args.out = args.out or pathlib.Path("runs") / "ppo" / args.task
     return args
+
+
+def deterministic(model, norm):
+    """observation (k,) -> the action (6,) of model's mean, on observations normalised as
+    norm (a VecNormalize) normalises them, its statistics as they stand."""
+    def policy(observation):
+        return model.predict(norm.normalize_obs(observation[None]), deterministic=True)[0][0]
+    return policy
 
 
 def train(args: argparse.Namespace) -> dict:
@@ -160,10 +174,7 @@ def train(args: argparse.Namespace) -> dict:
                                "net_arch": {"pi": [64, 64], "vf": [64, 64]}},
                 seed=args.seed, device="cpu", verbose=0)
 
-    def deterministic(observation):
-        action, _ = model.predict(vec.normalize_obs(observation[None]), deterministic=True)
-        return action[0]
-
+    policy = deterministic(model, vec)
     rows, start = [], time.perf_counter()
 
     class Curve(BaseCallback):
@@ -176,7 +187,7 @@ def train(args: argparse.Namespace) -> dict:
         def _on_step(self) -> bool:
             if self.next_eval <= self.num_timesteps < args.steps:  # the last row: after learn()
                 paused = time.perf_counter()
-                flown = evaluate(eval_env, deterministic, seeds)
+                flown = evaluate(eval_env, policy, seeds)
                 episodes = [info["r"] for info in self.model.ep_info_buffer]
                 rows.append({"steps": self.num_timesteps,
                              "wall_s": round(paused - start - self.paused, 1),
@@ -191,7 +202,7 @@ def train(args: argparse.Namespace) -> dict:
     curve = Curve()
     model.learn(total_timesteps=args.steps, callback=curve)
     wall_s = time.perf_counter() - start - curve.paused
-    final = evaluate(eval_env, deterministic, seeds)
+    final = evaluate(eval_env, policy, seeds)
     rows.append({"steps": model.num_timesteps, "wall_s": round(wall_s, 1),
                  "train_return": float(np.mean([i["r"] for i in model.ep_info_buffer])),
                  "return": float(final["return"].mean()), "time_s": float(final["time_s"].mean())})
@@ -213,6 +224,32 @@ def train(args: argparse.Namespace) -> dict:
     result["criterion_met"] = bool(result["ratio"] >= CRITERION
                                    and result["whole_episodes"] == len(seeds))
     write(args.out, rows, result)
+    return result
+
+
+def evaluate_saved(args: argparse.Namespace) -> dict:
+    """The saved policy of args.out (train()'s model.zip, vecnormalize.pkl) and the zero
+    action on args.eval_seeds; writes args.out/evaluation.json and returns its content."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    saved = json.loads((args.out / "result.json").read_text())
+    if (saved["task"], saved["control_ms"]) != (args.task, args.control_ms):
+        raise SystemExit(f"{args.out} holds a policy of --task {saved['task']} --control-ms"
+                         f" {saved['control_ms']:g}: pass those")
+    flight_env = make_env(args.task, args.control_ms)
+    model = PPO.load(args.out / "model.zip", device="cpu")
+    norm = VecNormalize.load(str(args.out / "vecnormalize.pkl"),
+                             DummyVecEnv([lambda: make_env(args.task, args.control_ms)]))
+    policy = deterministic(model, norm)
+    flown = {name: evaluate(flight_env, fly, args.eval_seeds)
+             for name, fly in (("policy", policy), ("zero_action", zero_action))}
+    result = {"eval_seeds": list(args.eval_seeds), **{
+        name: {"mean_return": float(f["return"].mean()), "mean_time_s": float(f["time_s"].mean()),
+               "whole_episodes": int(sum(r in WHOLE for r in f["reason"])),
+               "reasons": sorted(set(f["reason"].tolist()))} for name, f in flown.items()}}
+    result["ratio"] = result["policy"]["mean_return"] / result["zero_action"]["mean_return"]
+    (args.out / "evaluation.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
 
 
@@ -244,7 +281,11 @@ def write(out: pathlib.Path, rows: list[dict], result: dict) -> None:
 
 
 def main(argv=None) -> None:
-    result = train(arguments(argv))
+    args = arguments(argv)
+    if args.evaluate:
+        print(json.dumps(evaluate_saved(args), indent=2))
+        return
+    result = train(args)
     print(json.dumps({key: result[key] for key in ("task", "steps", "train_wall_s", "ratio",
                                                    "whole_episodes", "criterion_met")}))
     print("policy", result["policy"]["mean_return"], "zero action",

@@ -109,3 +109,10 @@ def test_the_recipe_trains_a_few_steps(tmp_path):
     assert rows[0] == "steps,wall_s,train_return,return,time_s" and len(rows) == 1 + 3  # 2, 128, 256
     for name in ("result.json", "curve.png", "model.zip", "vecnormalize.pkl"):
         assert (out / name).stat().st_size > 0
+    again = ppo.evaluate_saved(ppo.arguments(["--task", "cruise", "--evaluate",
+                                              "--eval-seeds", "1000", "--out", str(out)]))
+    assert again["policy"]["mean_return"] == result["policy"]["mean_return"]  # the saved one
+    assert again["zero_action"]["mean_return"] == result["zero_action"]["mean_return"]
+    assert json.loads((out / "evaluation.json").read_text()) == again
+    with pytest.raises(SystemExit, match="--task cruise"):
+        ppo.evaluate_saved(ppo.arguments(["--task", "waypoints", "--evaluate", "--out", str(out)]))

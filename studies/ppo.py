@@ -103,6 +103,12 @@ def evaluate(flight_env: gymnasium.Env, policy, seeds=EVAL_SEEDS) -> dict[str, n
     return {"return": np.array(returns), "time_s": np.array(times), "reason": np.array(reasons)}
 
 
+def episodes(flown: dict[str, np.ndarray]) -> dict:
+    """evaluate()'s episodes, JSON-ready, with their mean return."""
+    return {**{key: value.tolist() for key, value in flown.items()},
+            "mean_return": float(flown["return"].mean())}
+
+
 def zero_action(observation) -> np.ndarray:
     """The baseline: the flapping curve unmodulated, feathering 0, every step."""
     return np.zeros(len(env.ACTIONS))
@@ -214,11 +220,7 @@ def train(args: argparse.Namespace) -> dict:
         "log_std_init": args.log_std_init, "n_steps": args.n_steps, "seed": args.seed,
         "eval_seeds": list(seeds), "train_wall_s": round(wall_s, 1),
         "episode_s": eval_env.unwrapped.vector.run_config.flight.duration_s,
-        "policy": {"return": final["return"].tolist(), "time_s": final["time_s"].tolist(),
-                   "reason": final["reason"].tolist(), "mean_return": float(final["return"].mean())},
-        "zero_action": {"return": zero["return"].tolist(), "time_s": zero["time_s"].tolist(),
-                        "reason": zero["reason"].tolist(), "mean_return": float(zero["return"].mean())},
-    }
+        "policy": episodes(final), "zero_action": episodes(zero)}
     result["ratio"] = result["policy"]["mean_return"] / result["zero_action"]["mean_return"]
     result["whole_episodes"] = int(sum(r in WHOLE for r in final["reason"]))
     result["criterion_met"] = bool(result["ratio"] >= CRITERION

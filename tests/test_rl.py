@@ -103,10 +103,11 @@ def test_the_recipe_trains_a_few_steps(tmp_path):
     assert result["zero_action"]["return"] == zero["return"].tolist()
     assert result["ratio"] == pytest.approx(result["policy"]["mean_return"]
                                             / result["zero_action"]["mean_return"])
-    assert result["criterion_met"] == (result["ratio"] >= ppo.CRITERION
-                                       and result["policy"]["reason"][0] in ("time", "course_complete"))
+    whole = result["policy"]["reason"][0] in ("time", "course_complete")
+    assert result["criterion_met"] == (result["ratio"] >= ppo.CRITERION and whole)
     rows = (out / "curve.csv").read_text().splitlines()
-    assert rows[0] == "steps,wall_s,train_return,return,time_s" and len(rows) == 1 + 3  # 2, 128, 256
+    assert rows[0] == "steps,wall_s,train_return,return,time_s"
+    assert len(rows) == 1 + 3  # at 2, 128 and 256 steps
     for name in ("result.json", "curve.png", "model.zip", "vecnormalize.pkl"):
         assert (out / name).stat().st_size > 0
     again = ppo.evaluate_saved(ppo.arguments(["--task", "cruise", "--evaluate",

@@ -21,6 +21,7 @@ episodes' mean return, the deterministic return and flight time), result.json (t
 recipe, the figures, the zero action's), curve.png, model.zip and vecnormalize.pkl.
 
     .venv/bin/python studies/ppo.py --task cruise --steps 300000 --out runs/ppo/cruise
+    .venv/bin/python studies/ppo.py --task waypoints --steps 600000 --seed 1 --out runs/ppo/waypoints
 
 --evaluate flies a saved policy and the zero action again on other seeds
 (--eval-seeds), into evaluation.json, training nothing.

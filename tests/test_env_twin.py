@@ -40,7 +40,7 @@ def python_twin(vector: env.ButterflyVectorEnv) -> tuple[np.ndarray, task_.Snaps
         vector.butterfly, qpos, time_s=np.nan, flights=np.arange(len(qpos)),
         altitude_m=com[:, 2], flap_state=vector.curve.state(time), qvel=qvel,
         velocity_xz=velocity_xz, com_m=com, target_m=target)
-    snapshot = task_.Snapshot(com, velocity_xz[0], state[:, drive.SCORE].copy(), **course_)
+    snapshot = task_.Snapshot(velocity_xz[0], state[:, drive.SCORE].copy(), **course_)
     return signals.input_signal(seen, vector.inputs), snapshot
 
 

@@ -11,9 +11,9 @@ from papilio.flight.params import ALTITUDE, COMPLETE, NUMERICAL, TIME, FlightPar
 from papilio.tasks import fitness, registry, task
 
 
-def _snapshot(com=np.zeros((2, 3)), velocity=np.zeros((2, 3)), **course_):
-    com = np.asarray(com, float)
-    return task.Snapshot(com, np.asarray(velocity, float)[:, 0], np.zeros(len(com)), **course_)
+def _snapshot(velocity=np.zeros((2, 3)), **course_):
+    velocity = np.asarray(velocity, float)
+    return task.Snapshot(velocity[:, 0], np.zeros(len(velocity)), **course_)
 
 
 def test_the_registry_holds_one_instance_of_each_task():
@@ -73,7 +73,7 @@ def test_the_waypoints_progress_and_bonus_are_written_once():
     np.testing.assert_allclose(fitness.finishing_bonus(
         np.array([1, 2]), np.array([np.nan, 4.0]), 2, 10.0), [0.0, 0.6])
     points = np.array([[[1.0, 0, 0], [1.0, 1.0, 0]]] * 2)
-    now = _snapshot(com=[[0.25, 0, 0], [1.0, 1.0, 0]], passed=np.array([0, 2]),
+    now = _snapshot(passed=np.array([0, 2]),
                     distance_m=np.array([0.75, 0.0]), legs_m=course.legs(points),
                     last_reached_s=np.array([np.nan, 4.0]))
     waypoints = registry.TASKS["waypoints"]

@@ -114,7 +114,6 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         """The counts after the last step (_advance reads the new warnings off them)."""
         self._qpos, self._qvel = self.sim.bind("qpos"), self.sim.bind("qvel")
         self._time = self.sim.bind("time")
-        self._rows = np.arange(num_envs)
         self._done = np.zeros(num_envs, dtype=bool)
         self._any_done = False
         self._elapsed = np.zeros(num_envs, dtype=int)

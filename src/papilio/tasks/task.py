@@ -4,8 +4,10 @@ reward, what ends its episodes and how they start.
 ``Task`` is the common base; ``CruiseTask``, ``GustTask`` (cruise through a
 gust), ``WaypointsTask`` and ``FollowTask`` (a moving target) are the tasks of
 papilio.tasks.registry.TASKS. A
-task holds no state: the env hands it a ``Snapshot`` of its flights, and the
-progress it kept from the step before.
+task holds no state. Its per-step reward (progress(), reward_terms(), combine())
+takes a ``Snapshot`` of flights and the progress of the step before: the Python
+twin of what papilio.drive computes for the env at each control period's end
+(csrc/drive/reward.c), held to it by tests/test_env_twin.py.
 """
 
 from __future__ import annotations
@@ -48,12 +50,8 @@ class Start:
 @dataclasses.dataclass(frozen=True)
 class Snapshot:
     """n flights at the end of a control period, as a task's reward reads them:
-    (n,) arrays unless said (the env reads them from papilio.drive's state: its
-    OBSERVED and COM slots, the score, the course's next point and pass times).
-    The course's fields are None without a course."""
+    (n,) arrays unless said. The course's fields are None without a course."""
 
-    com_m: np.ndarray
-    """(n, 3) each one's centre of mass, relative to its start's (world frame), m."""
     forward_m_s: np.ndarray
     """Their centres of mass's forward (x) velocity, m/s."""
     score_sum: np.ndarray

@@ -13,7 +13,9 @@ the reward). In one process, alternating so that all see the same machine:
   simulations for the physics alone, stepped in calls of 1, 10 and 300 control
   periods (what the calls cost), and MuJoCo's mj_step of the model on one
   thread (what a step costs), these without the mujoco package's timer, as the
-  env's own steps run (papilio.physics.engine_timer):
+  env's own steps run (papilio.physics.engine_timer);
+- mj_step on one thread with a control period of 1 step and of 1 000 (period_cost_us:
+  what the drive's work at a period's end costs):
 
     .venv/bin/python benchmarks/env_speed.py [--envs 256] [--steps 300] [--single-steps 5000]
                                              [--repeat 3] [--json out.json] [--baseline FILE]
@@ -26,8 +28,10 @@ a change to the Python of papilio.env compares so):
 """
 
 import argparse
+import dataclasses
 import importlib.util
 import json
+import math
 import os
 import time
 
@@ -110,6 +114,30 @@ def step_cost_us(vector: env.ButterflyVectorEnv, steps: int = 5000) -> float:
         return (time.perf_counter() - start) / steps * 1e6
 
 
+def period_cost_us(steps: int = 2000, repeat: int = 7) -> dict[int, float]:
+    """One thread's mj_step of the env's butterfly (fast mode), us a step, with a control
+    period of 1 step and of 1 000: what the drive's work at a period's end (the commands,
+    the observation, the reward) costs, the difference over one period."""
+    models = {}
+    for period in (1, 1000):
+        rc = env.run_config_for("waypoints", duration_s=10.0)
+        rc = dataclasses.replace(rc, flight=dataclasses.replace(
+            rc.flight, control_dt_s=period * rc.flight.dt_s))
+        vector = env.ButterflyVectorEnv(1, "waypoints", run_config=rc, nthread=1)
+        models[period] = (vector.model, vector.flights.initial_qpos())
+    best = {}
+    with engine_timer.off():
+        for _ in range(repeat):
+            for period, (model, qpos) in models.items():
+                data = mujoco.MjData(model)
+                data.qpos[:] = qpos
+                start = time.perf_counter()
+                mujoco.mj_step(model, data, nstep=steps)
+                best[period] = min(best.get(period, math.inf),
+                                   (time.perf_counter() - start) / steps * 1e6)
+    return best
+
+
 def reference_env() -> tuple[gymnasium.Env | None, str]:
     """gymnasium.make(REFERENCE), or None and why it cannot be made here."""
     try:
@@ -182,6 +210,11 @@ def main() -> None:
         print(f"{name} dt {dt:.3g} s, {args.envs} envs: {steps:9.0f} env steps/s"
               f" (the physics alone: {physics:9.0f}; by call: {by_call}; mj_step on one"
               f" thread {step_us[name]:.2f} us), best of {args.repeat}")
+    periods = period_cost_us()
+    figures["mj_step_us_by_control_period_steps"] = periods
+    print(f"mj_step, one thread, a control period of 1 step: {periods[1]:.3f} us; of 1000:"
+          f" {periods[1000]:.3f} us (the drive's work at a period's end:"
+          f" {periods[1] - periods[1000]:.3f} us)")
     if args.json:
         with open(args.json, "w") as file:
             json.dump(figures, file, indent=2)

@@ -58,6 +58,35 @@ def test_make_vec_forwards_its_keywords_to_the_vector_env():
     assert isinstance(default, env.ButterflyVectorEnv) and default.max_episode_steps == 5000
 
 
+def test_the_same_step_autoreset_gives_the_next_step_modes_episodes_one_step_sooner():
+    """SAME_STEP resets an ended butterfly in the step that ended it: its final
+    observation and info as gymnasium's SyncVectorEnv gives them, and the next
+    episode's first observation, which NEXT_STEP gives on the step after."""
+    arguments = dict(num_envs=2, duration_s=0.004, vectorization_mode="vector_entry_point")
+    same = gymnasium.make_vec("papilio/Cruise-v0", autoreset_mode=gymnasium.vector.AutoresetMode
+                              .SAME_STEP, **arguments)
+    assert same.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
+    following = gymnasium.make_vec("papilio/Cruise-v0", **arguments)
+    assert following.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
+    same.reset(seed=3)
+    following.reset(seed=3)
+    actions = np.random.default_rng(0).uniform(-1, 1, (4, 2, 6))
+    for action in actions:
+        got, want = same.step(action), following.step(action)
+    np.testing.assert_array_equal(got[1], want[1])
+    assert got[3].all() and want[3].all() and "final_obs" not in want[4]
+    info = got[4]
+    assert info["_final_obs"].all() and info["_final_info"].all()
+    np.testing.assert_array_equal(np.stack(info["final_obs"]), want[0])
+    assert list(info["final_info"]["reason"]) == [TIME, TIME] == list(want[4]["reason"])
+    assert list(info["reason"]) == ["", ""] and not info["reward_level"].any()
+    reset_observation, *_ = following.step(actions[0])  # NEXT_STEP's reset step
+    np.testing.assert_array_equal(got[0], reset_observation)
+    np.testing.assert_array_equal(same.step(actions[1])[0], following.step(actions[1])[0])
+    with pytest.raises(env.EnvError, match="autoreset_mode must be NextStep or SameStep"):
+        env.ButterflyVectorEnv(1, "cruise", autoreset_mode="Disabled")
+
+
 def test_gymnasiums_sync_vector_env_steps_single_envs_through_their_ends():
     """SyncVectorEnv resets an ended single env itself, so it never steps one."""
     vector = gymnasium.make_vec("papilio/Cruise-v0", num_envs=2, vectorization_mode="sync",

@@ -85,7 +85,10 @@ with its ``_key`` mask, as gymnasium's vector envs do.
 
 **Episodes**: ButterflyEnv raises EnvError on a step after its episode ended
 (call reset()); the vector env resets an ended butterfly on its next step
-(gymnasium's next-step autoreset; that step's reward is 0). **Rendering**:
+(gymnasium's next-step autoreset; that step's reward is 0), or with
+``autoreset_mode=AutoresetMode.SAME_STEP`` in the step that ended it, the ended
+episode's last observation and info in info["final_obs"] and info["final_info"]
+(as gymnasium's SyncVectorEnv gives them). **Rendering**:
 ``rgb_array`` frames from MuJoCo's renderer on a camera following the
 butterfly, the course drawn (its points as small spheres, the next one orange,
 the legs from the start as lines); ``human`` (ButterflyEnv) in MuJoCo's viewer,
@@ -102,6 +105,7 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+from gymnasium.vector import AutoresetMode
 
 from papilio.compiled import drive
 from papilio.config import fast
@@ -169,6 +173,25 @@ def run_config_for(task: str, preset: str = "swallowtail", duration_s: float = D
         table["task"]["targets_m"] = course.draw(np.random.default_rng(0), COURSE_POINTS).tolist()
     run_config = config.from_dict(table)
     return fast.apply(run_config) if use_fast else run_config
+
+
+def check_arguments(num_envs, task, render_mode, max_episode_steps, autoreset_mode) -> None:
+    """Raise EnvError naming the first of ButterflyVectorEnv's arguments that it cannot take."""
+    if not (isinstance(num_envs, int) and num_envs >= 1):
+        raise EnvError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    if task not in ENVS.values():
+        raise EnvError(f"unknown task {task!r}; the environments fly: {', '.join(ENVS.values())}")
+    if render_mode not in ("rgb_array", None):
+        raise EnvError(f"the vector env's render_mode must be None or 'rgb_array',"
+                       f" got {render_mode!r}")
+    if max_episode_steps is not None and not (
+            isinstance(max_episode_steps, int) and max_episode_steps >= 1):
+        raise EnvError(f"max_episode_steps must be an integer >= 1 or None,"
+                       f" got {max_episode_steps!r}")
+    modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+    if autoreset_mode not in modes + tuple(mode.value for mode in modes):
+        raise EnvError(f"autoreset_mode must be {' or '.join(mode.value for mode in modes)}"
+                       f" (gymnasium.vector.AutoresetMode), got {autoreset_mode!r}")
 
 
 def episode_steps(flight: FlightParams) -> int:

@@ -10,6 +10,7 @@ import gymnasium
 import mujoco
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
 from mujoco import batch as mjbatch
 
 from papilio.compiled import drive
@@ -19,8 +20,8 @@ from papilio.control import signals
 from papilio.env.rendering import Frames, add_course, quiet_mujoco
 from papilio.env.spec import (ACTIONS, DEFAULT_DURATION_S, ENVS, INFO_KEYS,
                               OBSERVATION_BOUNDS, REASONS, STEP_LIMIT,
-                              TIME_ROUNDING_S, EnvError, checked_actions,
-                              checked_reset_options, run_config_for)
+                              TIME_ROUNDING_S, EnvError, check_arguments,
+                              checked_actions, checked_reset_options, run_config_for)
 from papilio.flight import course
 from papilio.flight.params import NUMERICAL, TIME
 from papilio.physics import engine_timer
@@ -48,9 +49,13 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         the flight time alone); gymnasium.make_vec passes the registered one.
       start_spread_m_s: the start velocity's random offset along x and z, m/s
         (None: the config's task.start_spread_m_s; 0: none).
-    Observations are float32 (n, k), rewards float64 (n,), as the module says;
-    autoreset is gymnasium's next-step mode: the step after an episode ends
-    resets it and returns its first observation (reward 0).
+      autoreset_mode: gymnasium's NEXT_STEP (default): the step after an episode
+        ends resets it and returns its first observation (reward 0); or SAME_STEP:
+        the step that ends it resets it too, returning the new episode's first
+        observation and info, the ended one's in info["final_obs"] and
+        info["final_info"] (masks "_final_obs", "_final_info"), as gymnasium's
+        SyncVectorEnv does (what stable-baselines3's VecEnv expects).
+    Observations are float32 (n, k), rewards float64 (n,), as the module says.
     """
 
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP,
@@ -60,8 +65,11 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
                  duration_s: float = DEFAULT_DURATION_S, use_fast: bool = True,
                  targets_m=None, nthread: int = 0, run_config: config.RunConfig | None = None,
                  render_mode: str | None = None, width: int = 480, height: int = 360,
-                 max_episode_steps: int | None = None, start_spread_m_s: float | None = None):
-        self._check_arguments(num_envs, task, render_mode, max_episode_steps)
+                 max_episode_steps: int | None = None, start_spread_m_s: float | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP):
+        check_arguments(num_envs, task, render_mode, max_episode_steps, autoreset_mode)
+        self._same_step = AutoresetMode(autoreset_mode) == AutoresetMode.SAME_STEP
+        self.metadata = {**self.metadata, "autoreset_mode": AutoresetMode(autoreset_mode)}
         run_config = run_config or run_config_for(task, preset, duration_s, use_fast)
         if targets_m is not None:
             targets_m = np.asarray(targets_m, dtype=float)
@@ -76,7 +84,8 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         self._arguments = dict(num_envs=num_envs, task=task, targets_m=targets_m,
                                nthread=nthread, run_config=run_config, render_mode=render_mode,
                                width=width, height=height, max_episode_steps=max_episode_steps,
-                               start_spread_m_s=start_spread_m_s)
+                               start_spread_m_s=start_spread_m_s,
+                               autoreset_mode=autoreset_mode)
         """What rebuilds this env (pickling, deep copies)."""
         self.run_config = run_config
         self.task = tasks.TASKS[task]
@@ -136,21 +145,6 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         self.render_mode, self._size = render_mode, (width, height)
         self._frames: Frames | None = None
         self._render_data: mujoco.MjData | None = None
-
-    def _check_arguments(self, num_envs, task, render_mode, max_episode_steps) -> None:
-        """Raise EnvError naming the first argument that the env cannot take."""
-        if not (isinstance(num_envs, int) and num_envs >= 1):
-            raise EnvError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if task not in ENVS.values():
-            raise EnvError(f"unknown task {task!r}; the environments fly:"
-                           f" {', '.join(ENVS.values())}")
-        if render_mode not in self.metadata["render_modes"] + [None]:
-            raise EnvError(f"the vector env's render_mode must be None or 'rgb_array',"
-                           f" got {render_mode!r}")
-        if max_episode_steps is not None and not (
-                isinstance(max_episode_steps, int) and max_episode_steps >= 1):
-            raise EnvError(f"max_episode_steps must be an integer >= 1 or None,"
-                           f" got {max_episode_steps!r}")
 
     def _set_spaces(self, num_envs: int) -> None:
         """The action and observation spaces (papilio.drive maps the actions onto the
@@ -263,7 +257,8 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
     def step(self, actions):
         """Step every butterfly one control period with actions (num_envs, 6)."""
         self._open()
-        return self._step(checked_actions(actions, (self.num_envs, len(ACTIONS))))
+        result = self._step(checked_actions(actions, (self.num_envs, len(ACTIONS))))
+        return self._restart_ended(*result) if self._same_step else result
 
     def _step(self, actions: np.ndarray):
         """step() of checked actions (num_envs, 6)."""
@@ -288,6 +283,28 @@ class ButterflyVectorEnv(gymnasium.vector.VectorEnv):
         self._done = terminated | truncated
         self._any_done = reason is not None
         return observation, reward, terminated, truncated, self._info(reason, terms)
+
+    def _restart_ended(self, observation, reward, terminated, truncated, info):
+        """SAME_STEP: restart the butterflies whose episode the step ended, giving their
+        new episodes' first observation and info, the ended ones' as final_obs and
+        final_info."""
+        ended = terminated | truncated
+        if not self._any_done:
+            return observation, reward, terminated, truncated, info
+        ids = np.flatnonzero(ended)
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for i in ids:
+            final_obs[i] = observation[i].copy()
+        final_info = {key: value for key, value in info.items() if key[0] != "_"}
+        final_info.update({f"_{key}": ended for key in list(final_info)})
+        with quiet_mujoco():
+            self._start(ids)
+        observation[ids] = self._observe()[ids]
+        terms = {name: np.where(ended, 0.0, info[f"reward_{name}"])
+                 for name in self.task.reward_names}
+        info = {**self._info(None, terms), "final_obs": final_obs, "_final_obs": ended,
+                "final_info": final_info, "_final_info": ended}
+        return observation, reward, terminated, truncated, info
 
     def _advance(self, actions: np.ndarray, restarting: np.ndarray | None) -> np.ndarray | None:
         """Restart the ended butterflies (restarting; None: none) and step the others

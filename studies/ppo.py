@@ -12,9 +12,10 @@ The registered env's reward, ends and observations, with two choices of the reci
     -1, 0.37, the exploring butterflies fell sooner than the zero action's and the
     cruise learned slower, 2026-12-21); the policy's actions go to the env as they are.
 
-It trains --steps env steps on --envs envs (SB3's DummyVecEnv over gymnasium.make:
-SB3 resets an ended env within the step that ended it, where gymnasium.make_vec's
-vector env resets it on the next step), evaluates the deterministic policy every
+It trains --steps env steps on --envs envs (--vec papilio, the default: one
+ButterflyVectorEnv that restarts an ended butterfly in the step that ended it, as SB3
+wants, through papilio.env.sb3; --vec dummy: SB3's DummyVecEnv over gymnasium.make's
+envs), evaluates the deterministic policy every
 --eval-every steps on the episodes of --eval-seeds (the same seeds the zero action
 flies), and writes into --out: curve.csv (steps, training wall time, the training
 episodes' mean return, the deterministic return and flight time), result.json (the
@@ -46,7 +47,7 @@ from papilio import env
 from papilio.config import schema as config
 from papilio.flight.params import COMPLETE, TIME
 
-TASK_IDS = {task: env_id for env_id, task in env.ENVS.items() if task in ("cruise", "waypoints")}
+TASK_IDS = {task: env_id for env_id, task in env.ENVS.items()}
 """The tasks this recipe trains, and their registered ids."""
 CONTROL_MS = 20.0
 """The recipe's control period, ms (the env's default is 1 ms)."""
@@ -129,6 +130,9 @@ def arguments(argv=None) -> argparse.Namespace:
     parser.add_argument("--n-steps", type=int, default=256,
                         help="steps per env per rollout")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--vec", choices=("papilio", "dummy"), default="papilio",
+                        help="the training envs: one papilio vector env (papilio.env.sb3) or"
+                             " SB3's DummyVecEnv over single envs")
     parser.add_argument("--eval-every", type=int, default=20_000, help="env steps")
     parser.add_argument("--eval-seeds", type=int, nargs="+", default=list(EVAL_SEEDS))
     parser.add_argument("--out", type=pathlib.Path, default=None,
@@ -159,12 +163,26 @@ def deterministic(model, norm):
     return policy
 
 
+def training_envs(args: argparse.Namespace):
+    """SB3's VecEnv of args.envs training envs: --vec papilio, one ButterflyVectorEnv
+    (papilio.env.sb3, in SB3's VecMonitor for its episode logs); --vec dummy, SB3's
+    DummyVecEnv over gymnasium.make's envs."""
+    if args.vec == "papilio":
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        from papilio.env import sb3
+        return VecMonitor(sb3.ButterflyVecEnv(args.envs, args.task,
+                                              run_config=run_config(args.task, args.control_ms)))
+    from stable_baselines3.common.env_util import make_vec_env
+    return make_vec_env(lambda: make_env(args.task, args.control_ms), n_envs=args.envs,
+                        seed=args.seed)
+
+
 def train(args: argparse.Namespace) -> dict:
     """PPO as the module says; writes args.out's files and returns result.json's content."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
     torch.set_num_threads(1)
@@ -172,8 +190,7 @@ def train(args: argparse.Namespace) -> dict:
     seeds = args.eval_seeds
     eval_env = make_env(args.task, args.control_ms)
     zero = evaluate(eval_env, zero_action, seeds)
-    vec = VecNormalize(make_vec_env(lambda: make_env(args.task, args.control_ms),
-                                    n_envs=args.envs, seed=args.seed), gamma=args.gamma)
+    vec = VecNormalize(training_envs(args), gamma=args.gamma)
     model = PPO("MlpPolicy", vec, n_steps=args.n_steps,
                 batch_size=min(256, args.n_steps * args.envs), n_epochs=10,
                 gamma=args.gamma, gae_lambda=0.95, learning_rate=3e-4, clip_range=0.2,
@@ -219,6 +236,7 @@ def train(args: argparse.Namespace) -> dict:
         "task": args.task, "env_id": TASK_IDS[args.task], "control_ms": args.control_ms,
         "steps": model.num_timesteps, "envs": args.envs, "gamma": args.gamma,
         "log_std_init": args.log_std_init, "n_steps": args.n_steps, "seed": args.seed,
+        "vec": args.vec,
         "eval_seeds": list(seeds), "train_wall_s": round(wall_s, 1),
         "episode_s": eval_env.unwrapped.vector.run_config.flight.duration_s,
         "policy": episodes(final), "zero_action": episodes(zero)}

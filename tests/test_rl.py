@@ -37,7 +37,7 @@ def test_the_recipes_config_changes_the_control_period_alone():
     with pytest.raises(env.EnvError, match="control_ms must be a whole multiple"):
         ppo.run_config("cruise", 0.3)  # the physics step is 0.5 ms
     with pytest.raises(env.EnvError, match="task must be one of"):
-        ppo.run_config("follow")
+        ppo.run_config("hover")
 
 
 def test_the_zero_action_flies_as_the_registered_env_at_1_ms():
@@ -73,7 +73,8 @@ def test_the_command_line_names_a_bad_flag(capsys):
     args = ppo.arguments(["--task", "waypoints", "--steps", "1000"])
     assert args.out == pathlib.Path("runs/ppo/waypoints") and args.control_ms == 20.0
     for argv, flag in ((["--steps", "0"], "--steps"), (["--control-ms", "0.3"], "--control-ms"),
-                       (["--gamma", "1.5"], "--gamma"), (["--task", "follow"], "--task")):
+                       (["--gamma", "1.5"], "--gamma"), (["--task", "hover"], "--task"),
+                       (["--vec", "subproc"], "--vec")):
         with pytest.raises(SystemExit):
             ppo.arguments(argv)
         assert flag in capsys.readouterr().err
@@ -117,3 +118,54 @@ def test_the_recipe_trains_a_few_steps(tmp_path):
     assert json.loads((out / "evaluation.json").read_text()) == again
     with pytest.raises(SystemExit, match="--task cruise"):
         ppo.evaluate_saved(ppo.arguments(["--task", "waypoints", "--evaluate", "--out", str(out)]))
+
+
+def test_sb3s_infos_carry_the_ended_episodes_last_observation_and_info():
+    """papilio.env.sb3.step_infos (no stable-baselines3 needed): a SAME_STEP vector env's
+    info as SB3's per-env dicts, as its DummyVecEnv gives them."""
+    from gymnasium.vector import AutoresetMode
+
+    from papilio.env import sb3
+    vector = env.ButterflyVectorEnv(2, "cruise", duration_s=0.004, nthread=1,
+                                    autoreset_mode=AutoresetMode.SAME_STEP)
+    vector.reset(seed=0)
+    for _ in range(3):
+        _, _, terminated, truncated, info = vector.step(np.zeros((2, 6)))
+        infos = sb3.step_infos(info, terminated, truncated)
+        assert [set(i) for i in infos] == [{"reason", "numerical_failure", "is_success",
+                                            "reward_level", "reward_speed_factor"}] * 2
+        assert infos[0]["reward_level"] == info["reward_level"][0]
+    observation, _, terminated, truncated, info = vector.step(np.zeros((2, 6)))
+    infos = sb3.step_infos(info, terminated, truncated)
+    assert truncated.all() and not terminated.any()
+    for i in range(2):
+        assert infos[i]["reason"] == "time" and infos[i]["TimeLimit.truncated"] is True
+        np.testing.assert_array_equal(infos[i]["terminal_observation"], info["final_obs"][i])
+        assert not np.array_equal(infos[i]["terminal_observation"], observation[i])
+    with pytest.raises(AttributeError, match="no attribute 'Nothing'"):
+        sb3.Nothing
+
+
+def test_ppo_trains_on_the_papilio_vec_env(tmp_path):
+    """SB3's VecEnv over one ButterflyVectorEnv: its steps, dones and resets as SB3 takes
+    them, and a few PPO steps through it."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from papilio.env import sb3
+    venv = sb3.ButterflyVecEnv(2, "cruise", duration_s=0.004, nthread=1)
+    venv.seed(4)
+    first = venv.reset()
+    assert first.shape == (2, 7) and first.dtype == np.float32
+    for step in range(4):
+        venv.step_async(np.zeros((2, 6), dtype=np.float32))
+        observation, reward, dones, infos = venv.step_wait()
+    assert dones.all() and reward.dtype == np.float32
+    assert all("terminal_observation" in info for info in infos)
+    assert venv.get_attr("dt") == [venv.vector.dt] * 2
+    model = PPO("MlpPolicy", VecMonitor(venv), n_steps=32, batch_size=32, seed=0,
+                device="cpu", verbose=0)
+    model.learn(64)
+    assert model.num_timesteps == 64 and len(model.ep_info_buffer) > 0
+    venv.close()

@@ -1,4 +1,4 @@
-"""PPO (stable-baselines3) learning papilio/Cruise-v0 or papilio/Waypoints-v0 through the env API.
+"""PPO (stable-baselines3) learning papilio/Cruise-v0, Waypoints-v0 or Follow-v0 through the env.
 
 The registered env's reward, ends and observations, with two choices of the recipe's own:
 
@@ -23,6 +23,7 @@ recipe, the figures, the zero action's), curve.png, model.zip and vecnormalize.p
 
     .venv/bin/python studies/ppo.py --task cruise --steps 300000 --out runs/ppo/cruise
     .venv/bin/python studies/ppo.py --task waypoints --steps 600000 --seed 1 --out runs/ppo/waypoints
+    .venv/bin/python studies/ppo.py --task follow --steps 300000 --out runs/ppo/follow
 
 --evaluate flies a saved policy and the zero action again on other seeds
 (--eval-seeds), into evaluation.json, training nothing.

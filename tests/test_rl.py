@@ -5,6 +5,8 @@ import importlib.util
 import json
 import math
 import pathlib
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -92,13 +94,21 @@ def test_write_gives_the_curve_the_result_and_the_plot(tmp_path):
     assert (tmp_path / "curve.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def _run(*argv: str) -> None:
+    """Run argv in a Python process of its own (torch's triton loaded after Mesa's GL, as
+    the rendering tests leave this one, crashes the process: docs/guides/gym.md)."""
+    result = subprocess.run([sys.executable, *argv], capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+
+
 def test_the_recipe_trains_a_few_steps(tmp_path):
     pytest.importorskip("stable_baselines3")
     ppo = _ppo()
     out = tmp_path / "run"
-    result = ppo.train(ppo.arguments(["--task", "cruise", "--steps", "256", "--envs", "2",
-                                      "--n-steps", "64", "--eval-every", "128",
-                                      "--eval-seeds", "1000", "--out", str(out)]))
+    _run(str(STUDIES / "ppo.py"), "--task", "cruise", "--steps", "256", "--envs", "2",
+         "--n-steps", "64", "--eval-every", "128", "--eval-seeds", "1000", "--out", str(out))
+    result = json.loads((out / "result.json").read_text())
     assert result["steps"] == 256 and result["eval_seeds"] == [1000]
     zero = ppo.evaluate(ppo.make_env("cruise"), ppo.zero_action, seeds=(1000,))
     assert result["zero_action"]["return"] == zero["return"].tolist()
@@ -111,11 +121,11 @@ def test_the_recipe_trains_a_few_steps(tmp_path):
     assert len(rows) == 1 + 3  # at 2, 128 and 256 steps
     for name in ("result.json", "curve.png", "model.zip", "vecnormalize.pkl"):
         assert (out / name).stat().st_size > 0
-    again = ppo.evaluate_saved(ppo.arguments(["--task", "cruise", "--evaluate",
-                                              "--eval-seeds", "1000", "--out", str(out)]))
+    _run(str(STUDIES / "ppo.py"), "--task", "cruise", "--evaluate", "--eval-seeds", "1000",
+         "--out", str(out))
+    again = json.loads((out / "evaluation.json").read_text())
     assert again["policy"]["mean_return"] == result["policy"]["mean_return"]  # the saved one
     assert again["zero_action"]["mean_return"] == result["zero_action"]["mean_return"]
-    assert json.loads((out / "evaluation.json").read_text()) == again
     with pytest.raises(SystemExit, match="--task cruise"):
         ppo.evaluate_saved(ppo.arguments(["--task", "waypoints", "--evaluate", "--out", str(out)]))
 
@@ -146,26 +156,29 @@ def test_sb3s_infos_carry_the_ended_episodes_last_observation_and_info():
         sb3.Nothing
 
 
-def test_ppo_trains_on_the_papilio_vec_env(tmp_path):
+def test_ppo_trains_on_the_papilio_vec_env():
     """SB3's VecEnv over one ButterflyVectorEnv: its steps, dones and resets as SB3 takes
     them, and a few PPO steps through it."""
     pytest.importorskip("stable_baselines3")
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecMonitor
+    _run("-c", """
+import numpy as np
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecMonitor
+from papilio.env import sb3
 
-    from papilio.env import sb3
-    venv = sb3.ButterflyVecEnv(2, "cruise", duration_s=0.004, nthread=1)
-    venv.seed(4)
-    first = venv.reset()
-    assert first.shape == (2, 7) and first.dtype == np.float32
-    for step in range(4):
-        venv.step_async(np.zeros((2, 6), dtype=np.float32))
-        observation, reward, dones, infos = venv.step_wait()
-    assert dones.all() and reward.dtype == np.float32
-    assert all("terminal_observation" in info for info in infos)
-    assert venv.get_attr("dt") == [venv.vector.dt] * 2
-    model = PPO("MlpPolicy", VecMonitor(venv), n_steps=32, batch_size=32, seed=0,
-                device="cpu", verbose=0)
-    model.learn(64)
-    assert model.num_timesteps == 64 and len(model.ep_info_buffer) > 0
-    venv.close()
+venv = sb3.ButterflyVecEnv(2, "cruise", duration_s=0.004, nthread=1)
+venv.seed(4)
+first = venv.reset()
+assert first.shape == (2, 7) and first.dtype == np.float32
+for step in range(4):
+    venv.step_async(np.zeros((2, 6), dtype=np.float32))
+    observation, reward, dones, infos = venv.step_wait()
+assert dones.all() and reward.dtype == np.float32
+assert all("terminal_observation" in info for info in infos)
+assert venv.get_attr("dt") == [venv.vector.dt] * 2
+model = PPO("MlpPolicy", VecMonitor(venv), n_steps=32, batch_size=32, seed=0, device="cpu",
+            verbose=0)
+model.learn(64)
+assert model.num_timesteps == 64 and len(model.ep_info_buffer) > 0
+venv.close()
+""")
